@@ -1,0 +1,219 @@
+"""One frozen dataclass per run: the CLI, the experiment files and Ray Tune all build this object.
+
+Its hash (``member_hash``) names one (config, seed) pair, so a run can be found again in MLflow
+for skip/resume no matter how seeds were packed into processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+ALGOS = ("sac", "td3", "ddpg", "curl")
+OBS_KINDS = ("states", "pixels")
+DEVICES = ("cpu", "cuda")
+
+
+class ConfigError(ValueError):
+    """Bad user input: the message names the bad value and the valid choices."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that decides what a training run computes (and nothing that only says where it logs)."""
+
+    algo: str = "sac"
+    """Agent: one of ALGOS."""
+    env: str = "gym:Pendulum-v1"
+    """Environment spec: `gym:<Gymnasium id>` or `dmc:<domain>-<task>` (see d2rl.envs)."""
+    obs: str = "states"
+    """Observation kind: `states`, or `pixels` (DM Control renders, CURL only)."""
+    policy_arch: str = "mlp"
+    """Policy trunk architecture, a name in d2rl.nets.ARCHS."""
+    policy_depth: int = 2
+    """Number of hidden layers of the policy trunk."""
+    policy_width: int = 256
+    """Hidden width of the policy trunk (paper: 256 on Gym, 1024 on DM Control)."""
+    q_arch: str = "mlp"
+    """Q trunk architecture, a name in d2rl.nets.ARCHS."""
+    q_depth: int = 2
+    """Number of hidden layers of each Q trunk."""
+    q_width: int = 256
+    """Hidden width of each Q trunk."""
+    seeds: tuple[int, ...] = (0,)
+    """Seeds trained together as packed members of one process."""
+    steps: int = 10_000
+    """Environment steps per member (after action repeat, as the paper counts them)."""
+    eval_every: int = 5_000
+    """Environment steps between evaluations (and checkpoints)."""
+    eval_episodes: int = 10
+    """Deterministic evaluation episodes per evaluation (paper: 10)."""
+    action_repeat: int = 0
+    """Action repeat; 0 means the environment family's default (1 for Gym and DMC states)."""
+    device: str = "cpu"
+    """Torch device: `cpu` or `cuda`."""
+    hp: tuple[tuple[str, Any], ...] = ()
+    """Overrides of the algorithm's hyperparameter dataclass, as sorted (name, value) pairs."""
+    srank_samples: int = 1024
+    """Replay samples in the fixed batch whose features give srank (Kumar et al. 2020)."""
+
+    # ---- derived -------------------------------------------------------------------------
+    @property
+    def hp_dict(self) -> dict[str, Any]:
+        return dict(self.hp)
+
+    def replace(self, **changes: Any) -> RunConfig:
+        if "hp" in changes and isinstance(changes["hp"], dict):
+            changes["hp"] = tuple(sorted(changes["hp"].items()))
+        if "seeds" in changes:
+            changes["seeds"] = tuple(changes["seeds"])
+        return dataclasses.replace(self, **changes)
+
+    def for_seed(self, seed: int) -> RunConfig:
+        return self.replace(seeds=(seed,))
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["seeds"] = list(self.seeds)
+        d["hp"] = {k: v for k, v in self.hp}
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ConfigError(f"unknown run setting(s) {unknown}; valid settings: {sorted(names)}")
+        d = dict(d)
+        if "seeds" in d:
+            d["seeds"] = tuple(d["seeds"])
+        if "hp" in d and isinstance(d["hp"], dict):
+            d["hp"] = tuple(sorted(d["hp"].items()))
+        return cls(**d)
+
+    def member_hash(self, seed: int) -> str:
+        """Identity of the run of one seed: same hash, same computation."""
+        d = self.for_seed(seed).to_dict()
+        blob = json.dumps(d, sort_keys=True, default=str).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    def trial_hash(self) -> str:
+        blob = json.dumps(self.to_dict(), sort_keys=True, default=str).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    def arch_label(self) -> str:
+        """`d2rl4` when policy and Q agree, else `pd2rl4-qmlp2` (used in run names)."""
+        p = f"{self.policy_arch}{self.policy_depth}"
+        q = f"{self.q_arch}{self.q_depth}"
+        return p if p == q else f"p{p}-q{q}"
+
+    def run_name(self, seed: int) -> str:
+        env = self.env.split(":", 1)[-1]
+        pix = "-pixels" if self.obs == "pixels" else ""
+        return f"{self.algo}-{self.arch_label()}-{env}{pix}-s{seed}"
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Helper for validating integer budgets with a uniform message."""
+
+    name: str
+    value: Any
+    minimum: int = 1
+
+    def check(self) -> int:
+        v = self.value
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ConfigError(f"{self.name} must be an integer >= {self.minimum}, got {v!r}")
+        if v < self.minimum:
+            raise ConfigError(f"{self.name} must be >= {self.minimum}, got {v}")
+        return v
+
+
+def validate(cfg: RunConfig) -> RunConfig:
+    """Check a config before anything runs; raise ConfigError naming the bad value and the choices."""
+    from d2rl import agents, envs, nets
+
+    if cfg.algo not in ALGOS:
+        raise ConfigError(f"unknown algo {cfg.algo!r}; valid choices: {', '.join(ALGOS)}")
+    if cfg.obs not in OBS_KINDS:
+        raise ConfigError(f"unknown obs {cfg.obs!r}; valid choices: {', '.join(OBS_KINDS)}")
+    if cfg.device not in DEVICES and not cfg.device.startswith("cuda:"):
+        raise ConfigError(f"unknown device {cfg.device!r}; valid choices: {', '.join(DEVICES)}")
+    for role in ("policy", "q"):
+        arch = getattr(cfg, f"{role}_arch")
+        if arch not in nets.ARCHS:
+            raise ConfigError(f"unknown {role} arch {arch!r}; valid choices: {', '.join(sorted(nets.ARCHS))}")
+        Budget(f"{role} depth", getattr(cfg, f"{role}_depth")).check()
+        Budget(f"{role} width", getattr(cfg, f"{role}_width")).check()
+    Budget("steps", cfg.steps).check()
+    Budget("eval_every", cfg.eval_every).check()
+    Budget("eval_episodes", cfg.eval_episodes).check()
+    Budget("action_repeat", cfg.action_repeat, minimum=0).check()
+    Budget("srank_samples", cfg.srank_samples).check()
+    if not cfg.seeds:
+        raise ConfigError("seeds must name at least one seed, e.g. 0,1,2")
+    for s in cfg.seeds:
+        Budget("seed", s, minimum=0).check()
+    if len(set(cfg.seeds)) != len(cfg.seeds):
+        raise ConfigError(f"duplicate seeds in {list(cfg.seeds)}; each seed may appear once")
+    envs.check_spec(cfg.env, cfg.obs)
+    if cfg.obs == "pixels" and cfg.algo != "curl":
+        raise ConfigError(f"obs 'pixels' needs algo 'curl', got {cfg.algo!r}; for {cfg.algo!r} use obs 'states'")
+    if cfg.algo == "curl" and cfg.obs != "pixels":
+        raise ConfigError("algo 'curl' learns from pixels; pass obs 'pixels'")
+    agents.hp_class(cfg.algo).resolve(cfg.hp_dict)  # unknown hyperparameter names fail here
+    return cfg
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """`0,1,2` or `0-4` (inclusive) -> (0, 1, 2...). Malformed text raises ConfigError."""
+    seeds: list[int] = []
+    try:
+        for part in str(text).split(","):
+            part = part.strip()
+            if "-" in part[1:]:
+                a, b = part.split("-", 1)
+                lo, hi = int(a), int(b)
+                if hi < lo:
+                    raise ValueError
+                seeds.extend(range(lo, hi + 1))
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise ConfigError(f"malformed seeds {text!r}; expected comma-separated integers such as 0,1,2 or a range 0-4") from None
+    if any(s < 0 for s in seeds):
+        raise ConfigError(f"seeds must be non-negative integers, got {text!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"duplicate seeds in {text!r}; each seed may appear once")
+    return tuple(seeds)
+
+
+@dataclass(frozen=True)
+class HParams:
+    """Base of the per-algorithm hyperparameter dataclasses (each field has its source in a docstring)."""
+
+    @classmethod
+    def resolve(cls, overrides: dict[str, Any]):
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(overrides) - set(names))
+        if unknown:
+            raise ConfigError(f"unknown hyperparameter(s) {unknown} for {cls.__name__}; valid: {', '.join(names)}")
+        out = cls(**overrides)
+        for f in dataclasses.fields(out):
+            v = getattr(out, f.name)
+            ref = f.default if f.default is not dataclasses.MISSING else None
+            if isinstance(ref, int) and not isinstance(ref, bool) and not isinstance(v, int):
+                raise ConfigError(f"hyperparameter {f.name} must be an integer, got {v!r}")
+            if isinstance(ref, float) and not isinstance(v, (int, float)):
+                raise ConfigError(f"hyperparameter {f.name} must be a number, got {v!r}")
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+_ = field  # re-exported for agent configs
