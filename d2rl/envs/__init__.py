@@ -1,0 +1,207 @@
+"""Environments: one `make(spec, seed)` for every family, Gymnasium-style envs out.
+
+A spec is `<family>:<id>`: `gym:HalfCheetah-v5` (any registered Gymnasium id) or
+`dmc:cheetah-run` (our own wrapper over `dm_control.suite`). Every env takes actions in
+[-1, 1] (rescaled to its bounds), gives flat float32 state observations or uint8 pixel stacks
+`[3 * frame_stack, H, W]` (newest frame last), and seeds its first `reset()` from `seed`.
+
+`MUJOCO_GL=egl` is set here, before anything imports MuJoCo rendering: headless machines have
+no X11 and GLFW fails there. Import `d2rl.envs` before `dm_control` (or set it yourself).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import re
+from functools import lru_cache
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym
+
+from d2rl.config import OBS_KINDS, ConfigError
+
+FAMILIES = ("gym", "dmc")
+"""Families that `make` builds."""
+PLANNED_FAMILIES = ("fetch", "antmaze", "manip", "rwrl", "robosuite")
+"""Families the paper needs (Figures 5, 7; Table 2) that are declared but not built yet."""
+RENDER_QUALITIES = ("fast", "paper")
+"""`fast`: no shadows, no multisampling (about 4x faster on CPU); `paper`: dm_control defaults."""
+
+
+class NotBuildable(ConfigError):
+    """The family is part of the plan but has no implementation yet."""
+
+
+def _families_text() -> str:
+    return f"valid families: {', '.join(FAMILIES)} (planned, not built yet: {', '.join(PLANNED_FAMILIES)})"
+
+
+def _split(spec: str) -> tuple[str, str]:
+    if not isinstance(spec, str) or ":" not in spec:
+        hint = ""
+        if isinstance(spec, str) and spec in gym.registry:
+            hint = f"; did you mean 'gym:{spec}'?"
+        raise ConfigError(
+            f"environment spec {spec!r} has no family prefix `<family>:<id>`; {_families_text()}{hint}"
+        )
+    family, env_id = spec.split(":", 1)
+    if family in PLANNED_FAMILIES:
+        raise NotBuildable(f"environment family {family!r} is declared but not implemented yet")
+    if family not in FAMILIES:
+        raise ConfigError(f"unknown environment family {family!r} in {spec!r}; {_families_text()}")
+    if not env_id:
+        raise ConfigError(f"environment spec {spec!r} names no id after {family + ':'!r}")
+    return family, env_id
+
+
+@lru_cache(maxsize=1)
+def _dmc_tasks() -> tuple[str, ...]:
+    from dm_control import suite
+
+    return tuple(sorted(f"{d}-{t}" for d, t in suite.ALL_TASKS))
+
+
+def _close(word: str, choices) -> str:
+    near = difflib.get_close_matches(word, list(choices), n=3, cutoff=0.6)
+    return f" (did you mean {' or '.join(near)}?)" if near else ""
+
+
+def check_spec(spec: str, obs: str = "states") -> tuple[str, str]:
+    """Validate a spec without building the env (registry lookup only); returns (family, id)."""
+    if obs not in OBS_KINDS:
+        raise ConfigError(f"unknown obs {obs!r}; valid choices: {', '.join(OBS_KINDS)}")
+    family, env_id = _split(spec)
+    if family == "gym":
+        if env_id not in gym.registry:
+            raise ConfigError(
+                f"Gymnasium id {env_id!r} is not registered (gymnasium {gym.__version__})"
+                f"{_close(env_id, gym.registry)}"
+            )
+        if obs == "pixels":
+            raise ConfigError(
+                f"obs 'pixels' is not supported for gym environments ({spec!r}); "
+                "use obs 'states', or a dmc:<domain>-<task> spec for pixels"
+            )
+    else:
+        tasks = _dmc_tasks()
+        if env_id not in tasks:
+            raise ConfigError(
+                f"unknown DM Control domain-task {env_id!r}{_close(env_id, tasks)}; valid: {', '.join(tasks)}"
+            )
+    return family, env_id
+
+
+def _check_args(action_repeat: int, render_quality: str, frame_stack: int, image_size: int) -> None:
+    for name, value, lo in (
+        ("action_repeat", action_repeat, 0),
+        ("frame_stack", frame_stack, 1),
+        ("image_size", image_size, 1),
+    ):
+        if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+            raise ConfigError(f"{name} must be an integer >= {lo}, got {value!r}")
+    if render_quality not in RENDER_QUALITIES:
+        raise ConfigError(
+            f"unknown render_quality {render_quality!r}; valid choices: {', '.join(RENDER_QUALITIES)}"
+        )
+
+
+def _repeat(family: str, env_id: str, obs: str, action_repeat: int) -> int:
+    if action_repeat:
+        return action_repeat
+    if family == "dmc" and obs == "pixels":
+        from d2rl.envs.dmc import default_pixel_repeat
+
+        return default_pixel_repeat(env_id)
+    return 1
+
+
+def make(
+    spec: str,
+    seed: int,
+    obs: str = "states",
+    action_repeat: int = 0,
+    render_quality: str = "fast",
+    frame_stack: int = 3,
+    image_size: int = 100,
+) -> gym.Env:
+    """Build one seeded env; `action_repeat=0` picks the family default (pixels: the paper's per task)."""
+    family, env_id = check_spec(spec, obs)
+    _check_args(action_repeat, render_quality, frame_stack, image_size)
+    repeat = _repeat(family, env_id, obs, action_repeat)
+    if family == "gym":
+        from d2rl.envs.gym_env import GymAdapter
+
+        return GymAdapter(env_id, seed, action_repeat=repeat)
+    from d2rl.envs.dmc import DMCEnv
+
+    env = DMCEnv(
+        env_id,
+        seed,
+        action_repeat=repeat,
+        pixels=obs == "pixels",
+        render_quality=render_quality,
+        image_size=image_size,
+    )
+    if obs == "pixels":
+        from d2rl.envs.pixels import FrameStack
+
+        return FrameStack(env, frame_stack)
+    return env
+
+
+def describe(
+    spec: str,
+    obs: str = "states",
+    action_repeat: int = 0,
+    render_quality: str = "fast",
+    frame_stack: int = 3,
+    image_size: int = 100,
+) -> dict[str, str | int]:
+    """What `make` with these arguments builds, as run params (keys prefixed `env_` so they
+    never collide with RunConfig's own `env`, `obs`, `action_repeat`)."""
+    family, env_id = check_spec(spec, obs)
+    _check_args(action_repeat, render_quality, frame_stack, image_size)
+    repeat = _repeat(family, env_id, obs, action_repeat)
+    if family == "gym":
+        gspec = gym.spec(env_id)
+        m = re.search(r"-(v\d+)$", env_id)
+        version = m.group(1) if m else "unversioned"
+        limit = gspec.max_episode_steps or 0
+        backend = f"gymnasium=={gym.__version__}"
+    else:
+        from d2rl.envs.dmc import PIXEL_CAMERA, dm_control_version, step_limit
+
+        version = dm_control_version()
+        limit = step_limit(env_id)
+        backend = f"dm-control=={version}"
+    out: dict[str, str | int] = {
+        "env_family": family,
+        "env_id": env_id,
+        "env_version": version,
+        "env_backend": backend,
+        "env_obs": obs,
+        "env_action_repeat": repeat,
+        "env_max_episode_steps": math.ceil(limit / repeat) if limit else 0,
+    }
+    if obs == "pixels":
+        out |= {
+            "env_render_quality": render_quality,
+            "env_camera": PIXEL_CAMERA.get(env_id.split("-", 1)[0], 0),
+            "env_image_size": image_size,
+            "env_frame_stack": frame_stack,
+        }
+    return out
+
+
+__all__ = [
+    "FAMILIES",
+    "PLANNED_FAMILIES",
+    "RENDER_QUALITIES",
+    "NotBuildable",
+    "check_spec",
+    "describe",
+    "make",
+]
