@@ -1,0 +1,36 @@
+"""Agent registry: ``make(cfg, obs_shape, act_dim)`` builds the agent named by ``cfg.algo``.
+
+Agents are imported lazily so that `d2rl-sweep --help` and validation stay fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from d2rl.config import ALGOS, ConfigError, HParams, RunConfig
+
+_REGISTRY: dict[str, str] = {
+    "sac": "d2rl.agents.sac:SAC",
+    "td3": "d2rl.agents.td3:TD3",
+    "ddpg": "d2rl.agents.td3:DDPG",
+    "curl": "d2rl.agents.curl:CURL",
+}
+assert set(_REGISTRY) == set(ALGOS)
+
+
+def agent_class(algo: str) -> Any:
+    if algo not in _REGISTRY:
+        raise ConfigError(f"unknown algo {algo!r}; valid choices: {', '.join(_REGISTRY)}")
+    module, name = _REGISTRY[algo].split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def hp_class(algo: str) -> type[HParams]:
+    return agent_class(algo).Params
+
+
+def make(cfg: RunConfig, obs_shape: tuple[int, ...], act_dim: int) -> Any:
+    cls = agent_class(cfg.algo)
+    obs = obs_shape if cfg.obs == "pixels" else obs_shape[0]
+    return cls(cfg, obs, act_dim)

@@ -1,0 +1,133 @@
+"""Pieces every actor-critic agent shares: packed actors, twin Q, per-member noise, Polyak, srank.
+
+All tensors carry a leading member axis K (packed seeds). Members never mix: losses are sums of
+per-member losses and Adam is elementwise, so K packed members train exactly as K separate runs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+from torch.nn import functional as F
+
+from d2rl.nets import make_net
+from d2rl.srank import srank
+
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # the paper's listing (LOG_SIG_MIN, LOG_SIG_MAX)
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+
+
+class GaussianActor(nn.Module):
+    """SAC policy: a trunk giving mean and log-std of a tanh-squashed Gaussian."""
+
+    def __init__(self, arch: str, obs_dim: int, act_dim: int, depth: int, width: int, members: int):
+        super().__init__()
+        self.net = make_net(arch, obs_dim, 2 * act_dim, depth, width, members)
+
+    def forward(self, obs: Tensor) -> Tensor:
+        """Deterministic action (the mean, squashed): used for evaluation."""
+        mean, _ = self.net(obs).chunk(2, dim=-1)
+        return torch.tanh(mean)
+
+    def sample(self, obs: Tensor, noise: Tensor) -> tuple[Tensor, Tensor]:
+        """Reparameterised action and its log-probability, given standard-normal ``noise``."""
+        mean, log_std = self.net(obs).chunk(2, dim=-1)
+        log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+        u = mean + log_std.exp() * noise
+        # log N(u) - log|d tanh(u)/du|, with log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u))
+        log_prob = (-0.5 * noise.pow(2) - log_std - _HALF_LOG_2PI).sum(-1)
+        log_prob = log_prob - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
+        return torch.tanh(u), log_prob
+
+
+class DeterministicActor(nn.Module):
+    """TD3/DDPG policy: tanh of a trunk."""
+
+    def __init__(self, arch: str, obs_dim: int, act_dim: int, depth: int, width: int, members: int):
+        super().__init__()
+        self.net = make_net(arch, obs_dim, act_dim, depth, width, members)
+
+    def forward(self, obs: Tensor) -> Tensor:
+        return torch.tanh(self.net(obs))
+
+
+class EnsembleQ(nn.Module):
+    """``n`` Q functions per member (n=2: the twin Q of SAC and TD3) as one trunk of K*n members."""
+
+    def __init__(self, arch: str, in_dim: int, depth: int, width: int, members: int, n: int = 2):
+        super().__init__()
+        self.n, self.members = n, members
+        self.net = make_net(arch, in_dim, 1, depth, width, members * n)
+
+    def inputs(self, obs: Tensor, act: Tensor) -> Tensor:
+        x = torch.cat([obs, act], dim=-1)  # [K, B, d]
+        k, b, d = x.shape
+        return x.unsqueeze(1).expand(k, self.n, b, d).reshape(k * self.n, b, d)
+
+    def forward(self, obs: Tensor, act: Tensor) -> Tensor:
+        """Q values ``[K, n, B]``."""
+        k, b = obs.shape[:2]
+        return self.net(self.inputs(obs, act)).view(k, self.n, b)
+
+
+class MemberNoise:
+    """One torch.Generator per member: each seed has its own random stream, as a single run would."""
+
+    def __init__(self, seeds: list[int], salt: int = 7):
+        self.gens = []
+        for s in seeds:
+            g = torch.Generator()
+            g.manual_seed(s * 1_000_003 + salt)
+            self.gens.append(g)
+
+    def normal(self, *shape: int) -> Tensor:
+        return torch.stack([torch.randn(shape, generator=g) for g in self.gens])
+
+    def state(self) -> list[Tensor]:
+        return [g.get_state() for g in self.gens]
+
+    def load(self, states: list[Tensor]) -> None:
+        for g, s in zip(self.gens, states):
+            g.set_state(s)
+
+
+@torch.no_grad()
+def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """target <- target + tau * (online - target), all tensors in one fused call."""
+    torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)
+
+
+def frozen(module: nn.Module):
+    """Context: no weight gradients for ``module`` (the actor's pass through Q needs only input grads)."""
+
+    class _Frozen:
+        def __enter__(self):
+            for p in module.parameters():
+                p.requires_grad_(False)
+
+        def __exit__(self, *exc):
+            for p in module.parameters():
+                p.requires_grad_(True)
+
+    return _Frozen()
+
+
+def adam(params, lr: float, betas: tuple[float, float] = (0.9, 0.999)) -> torch.optim.Adam:
+    params = list(params)
+    fused = all(p.device.type in ("cpu", "cuda") for p in params)
+    return torch.optim.Adam(params, lr=lr, betas=betas, fused=fused)
+
+
+@torch.no_grad()
+def trunk_sranks(trunk, x: Tensor, members: list[int]) -> tuple[list[int], list[int]]:
+    """srank of penultimate features over a fixed batch, and of the penultimate weight, per member.
+
+    ``x`` is the trunk's own packed input ``[M, N, in]``; ``members`` picks which trunk members
+    report (member k*n for the first Q of seed k).
+    """
+    feats = trunk.packed_features(x)
+    f = [srank(torch.linalg.svdvals(feats[m])) for m in members]
+    w = [srank(torch.linalg.svdvals(trunk.penultimate_weight(m))) for m in members]
+    return f, w

@@ -1,0 +1,154 @@
+"""Soft Actor-Critic (Haarnoja et al. 2018) with a learned temperature, over K packed seeds.
+
+Hyperparameters: the D2RL paper's SAC table (appendix); what it leaves out comes from
+pranz24/pytorch-soft-actor-critic, the code the paper's SAC experiments were built on.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from d2rl.agents.common import (
+    EnsembleQ,
+    GaussianActor,
+    MemberNoise,
+    adam,
+    frozen,
+    polyak,
+    trunk_sranks,
+)
+from d2rl.config import HParams, RunConfig
+from d2rl.nets import seeded_members
+
+
+@dataclass(frozen=True)
+class SACParams(HParams):
+    batch_size: int = 256
+    """Minibatch size per member (paper table: 256)."""
+    lr_policy: float = 3e-4
+    """Adam learning rate of the policy (paper table)."""
+    lr_q: float = 3e-4
+    """Adam learning rate of the Q functions (paper table)."""
+    lr_alpha: float = 1e-4
+    """Adam learning rate of the temperature (paper table: 1e-4)."""
+    gamma: float = 0.99
+    """Discount (paper table)."""
+    tau: float = 0.005
+    """Polyak rate of the target Q (pranz24 default)."""
+    init_alpha: float = 0.1
+    """Initial temperature (paper table: 0.1)."""
+    target_entropy_scale: float = 1.0
+    """Target entropy is -scale * |A| (Haarnoja et al. 2018b: -|A|)."""
+    buffer_size: int = 1_000_000
+    """Replay capacity per member (pranz24: 1e6)."""
+    start_steps: int = 10_000
+    """Uniform-random actions before the policy acts (pranz24: 10000)."""
+    updates_per_step: int = 1
+    """Gradient updates per environment step (pranz24: 1)."""
+
+
+class SAC:
+    """K packed SAC agents: policy, twin Q, target twin Q and temperature per member."""
+
+    Params = SACParams
+
+    def __init__(self, cfg: RunConfig, obs_dim: int, act_dim: int):
+        self.cfg, self.hp = cfg, SACParams.resolve(cfg.hp_dict)
+        self.seeds = list(cfg.seeds)
+        self.K, self.act_dim = len(self.seeds), act_dim
+        self.device = torch.device(cfg.device)
+        self.actor = seeded_members(
+            lambda m: GaussianActor(cfg.policy_arch, obs_dim, act_dim, cfg.policy_depth, cfg.policy_width, m),
+            self.seeds, salt=1,
+        ).to(self.device)
+        self.q = seeded_members(
+            lambda m: EnsembleQ(cfg.q_arch, obs_dim + act_dim, cfg.q_depth, cfg.q_width, m, n=2),
+            self.seeds, salt=2,
+        ).to(self.device)
+        self.q_target = copy.deepcopy(self.q).requires_grad_(False)
+        self.log_alpha = torch.full((self.K,), math.log(self.hp.init_alpha), device=self.device, requires_grad=True)
+        self.target_entropy = -self.hp.target_entropy_scale * act_dim
+        self.pi_opt = adam(self.actor.parameters(), self.hp.lr_policy)
+        self.q_opt = adam(self.q.parameters(), self.hp.lr_q)
+        self.alpha_opt = adam([self.log_alpha], self.hp.lr_alpha)
+        self.noise = MemberNoise(self.seeds)
+
+    @torch.no_grad()
+    def act(self, obs: Tensor, explore: bool) -> Tensor:
+        """Actions ``[K, A]`` for observations ``[K, obs_dim]``."""
+        obs = obs.unsqueeze(1)
+        if not explore:
+            return self.actor(obs).squeeze(1)
+        eps = self.noise.normal(1, self.act_dim).to(self.device)
+        return self.actor.sample(obs, eps)[0].squeeze(1)
+
+    def update(self, b: dict[str, Tensor]) -> dict[str, Tensor]:
+        """One SAC step for every member on its own batch ``[K, B, ...]``; returns per-member scalars."""
+        hp = self.hp
+        n_batch = b["obs"].shape[1]
+        eps = self.noise.normal(2, n_batch, self.act_dim).to(self.device)
+        alpha = self.log_alpha.detach().exp()
+
+        with torch.no_grad():
+            next_act, next_logp = self.actor.sample(b["next_obs"], eps[:, 0])
+            q_next = self.q_target(b["next_obs"], next_act).min(dim=1).values
+            target = b["rew"] + hp.gamma * (1.0 - b["done"]) * (q_next - alpha[:, None] * next_logp)
+        q = self.q(b["obs"], b["act"])
+        q_loss = (q - target.unsqueeze(1)).pow(2).mean(-1).sum(-1)  # per member: MSE(Q1) + MSE(Q2)
+        self.q_opt.zero_grad(set_to_none=True)
+        q_loss.sum().backward()
+        self.q_opt.step()
+
+        with frozen(self.q):
+            act, logp = self.actor.sample(b["obs"], eps[:, 1])
+            q_pi = self.q(b["obs"], act).min(dim=1).values
+            pi_loss = (alpha[:, None] * logp - q_pi).mean(-1)
+            self.pi_opt.zero_grad(set_to_none=True)
+            pi_loss.sum().backward()
+            self.pi_opt.step()
+
+        alpha_loss = -(self.log_alpha[:, None] * (logp.detach() + self.target_entropy)).mean(-1)
+        self.alpha_opt.zero_grad(set_to_none=True)
+        alpha_loss.sum().backward()
+        self.alpha_opt.step()
+
+        polyak(self.q_target, self.q, hp.tau)
+        return {
+            "loss/q": q_loss.detach(),
+            "loss/policy": pi_loss.detach(),
+            "loss/alpha": alpha_loss.detach(),
+            "alpha": alpha,
+            "entropy": -logp.detach().mean(-1),
+        }
+
+    def srank_metrics(self, obs: Tensor, act: Tensor) -> dict[str, list[int]]:
+        pf, pw = trunk_sranks(self.actor.net, obs, list(range(self.K)))
+        qf, qw = trunk_sranks(self.q.net, self.q.inputs(obs, act), [k * self.q.n for k in range(self.K)])
+        return {"srank/policy_features": pf, "srank/policy_weights": pw,
+                "srank/q_features": qf, "srank/q_weights": qw}
+
+    def modules(self) -> dict[str, torch.nn.Module]:
+        return {"actor": self.actor, "q": self.q, "q_target": self.q_target}
+
+    def state_dict(self) -> dict:
+        return {
+            **{k: m.state_dict() for k, m in self.modules().items()},
+            "log_alpha": self.log_alpha.detach().clone(),
+            "pi_opt": self.pi_opt.state_dict(), "q_opt": self.q_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict(), "noise": self.noise.state(),
+        }
+
+    def load_state_dict(self, sd: dict) -> None:
+        for k, m in self.modules().items():
+            m.load_state_dict(sd[k])
+        with torch.no_grad():
+            self.log_alpha.copy_(sd["log_alpha"])
+        self.pi_opt.load_state_dict(sd["pi_opt"])
+        self.q_opt.load_state_dict(sd["q_opt"])
+        self.alpha_opt.load_state_dict(sd["alpha_opt"])
+        self.noise.load(sd["noise"])

@@ -1,0 +1,196 @@
+"""Trunks for policies and Q functions, with a leading member axis for packed seeds.
+
+Every trunk maps `[..., in_dim] -> [..., out_dim]` (members=1) or `[K, B, in_dim] -> [K, B, out_dim]`
+(members=K: K independent sets of weights, one batched matmul per layer). A new architecture is one
+class registered with `@register("name")`; agents build every trunk through `make_net`, so it
+reaches every algorithm at once.
+
+Architectures (``../shared/specs/paper-matrix.md``):
+- ``mlp``    L hidden Linear+ReLU layers of width W, then a linear head.
+- ``d2rl``   like ``mlp``, but hidden layer k >= 2 sees ``concat(h_{k-1}, x)``; the head sees h_L.
+             Computed as ``W_h h + W_x x`` with the x-parts of all layers in one product: the same
+             function and the same parameter count as the paper's concatenation form.
+- ``resnet`` same widths as ``mlp``; layer k >= 2 adds its input: ``h_k = relu(W_k h + b_k) + h``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import torch
+from torch import Tensor, nn
+
+ARCHS: dict[str, type[Trunk]] = {}
+
+
+def register(name: str) -> Callable[[type[Trunk]], type[Trunk]]:
+    def deco(cls: type[Trunk]) -> type[Trunk]:
+        ARCHS[name] = cls
+        cls.arch = name
+        return cls
+
+    return deco
+
+
+def _uniform(shape: tuple[int, ...], fan_in: int) -> nn.Parameter:
+    """PyTorch's nn.Linear default init, U(-1/sqrt(fan_in), 1/sqrt(fan_in)), for weights and biases."""
+    bound = 1.0 / math.sqrt(fan_in)
+    return nn.Parameter(torch.empty(shape).uniform_(-bound, bound))
+
+
+class PackedLinear(nn.Module):
+    """K independent affine maps: ``y[k] = x[k] @ weight[k] + bias[k]`` in one ``baddbmm``.
+
+    ``fan_in`` sets the init scale; D2RL passes the fan-in of the concatenated layer it is part of.
+    """
+
+    def __init__(self, in_dim: int, out_dim: int, members: int, fan_in: int | None = None, bias: bool = True):
+        super().__init__()
+        fan_in = fan_in or in_dim
+        self.weight = _uniform((members, in_dim, out_dim), fan_in)
+        self.bias = _uniform((members, 1, out_dim), fan_in) if bias else None
+
+    def forward(self, x: Tensor) -> Tensor:
+        if self.bias is None:
+            return torch.bmm(x, self.weight)
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class Trunk(nn.Module):
+    """Base: subclasses define ``features`` (penultimate activations h_L); the head is linear."""
+
+    arch = "base"
+
+    def __init__(self, in_dim: int, out_dim: int, depth: int, width: int, members: int):
+        super().__init__()
+        if depth < 1 or width < 1 or members < 1:
+            raise ValueError(f"depth, width and members must be >= 1, got {depth}, {width}, {members}")
+        self.in_dim, self.out_dim, self.depth, self.width, self.members = in_dim, out_dim, depth, width, members
+        self.head = PackedLinear(width, out_dim, members)
+
+    def features(self, x: Tensor) -> Tensor:  # [K, B, in] -> [K, B, width]
+        raise NotImplementedError
+
+    def penultimate_weight(self, member: int) -> Tensor:
+        """Member's last hidden-layer weight in the paper's form (rows: that layer's inputs)."""
+        raise NotImplementedError
+
+    def _packed(self, x: Tensor) -> tuple[Tensor, Callable[[Tensor], Tensor]]:
+        """Bring x to [K, B, in]; return it with the function that restores the caller's shape."""
+        if self.members == 1 and not (x.dim() == 3 and x.shape[0] == 1):
+            lead = x.shape[:-1]
+            return x.reshape(1, -1, x.shape[-1]), lambda y: y.reshape(*lead, y.shape[-1])
+        if x.dim() != 3 or x.shape[0] != self.members:
+            raise ValueError(f"expected input [K={self.members}, B, {self.in_dim}], got {tuple(x.shape)}")
+        return x, lambda y: y
+
+    def forward(self, x: Tensor) -> Tensor:
+        x, restore = self._packed(x)
+        return restore(self.head(self.features(x)))
+
+    def packed_features(self, x: Tensor) -> Tensor:
+        x, restore = self._packed(x)
+        return restore(self.features(x))
+
+
+@register("mlp")
+class MLP(Trunk):
+    def __init__(self, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1):
+        super().__init__(in_dim, out_dim, depth, width, members)
+        dims = [in_dim] + [width] * depth
+        self.layers = nn.ModuleList(PackedLinear(a, b, members) for a, b in zip(dims[:-1], dims[1:]))
+
+    def features(self, x: Tensor) -> Tensor:
+        for layer in self.layers:
+            x = torch.relu(layer(x))
+        return x
+
+    def penultimate_weight(self, member: int) -> Tensor:
+        return self.layers[-1].weight[member]
+
+
+@register("d2rl")
+class D2RL(Trunk):
+    """Dense input connections (Sinha et al. 2020, Sec. 4.2 and the appendix listing).
+
+    ``skip`` holds the x-rows of layers 2..L side by side (and their biases): one product gives
+    every layer's input term, so dense connections cost their FLOPs and no concatenation.
+    """
+
+    def __init__(self, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1):
+        super().__init__(in_dim, out_dim, depth, width, members)
+        self.first = PackedLinear(in_dim, width, members)
+        fan_in = width + in_dim  # fan-in of the concatenated layer [h; x]
+        n = depth - 1
+        self.skip = PackedLinear(in_dim, n * width, members, fan_in=fan_in) if n else None
+        self.hidden = nn.ParameterList(_uniform((members, width, width), fan_in) for _ in range(n))
+
+    def features(self, x: Tensor) -> Tensor:
+        h = torch.relu(self.first(x))
+        if self.skip is None:
+            return h
+        for w_h, s in zip(self.hidden, self.skip(x).split(self.width, dim=-1)):
+            h = torch.relu(torch.baddbmm(s, h, w_h))
+        return h
+
+    def layer_weight(self, layer: int, member: int) -> Tensor:
+        """Weight of hidden layer ``layer`` (2..L) in concatenation form: rows ``[h; x]``."""
+        j = layer - 2
+        w_x = self.skip.weight[member][:, j * self.width : (j + 1) * self.width]
+        return torch.cat([self.hidden[j][member], w_x], dim=0)
+
+    def penultimate_weight(self, member: int) -> Tensor:
+        if self.depth == 1:
+            return self.first.weight[member]
+        return self.layer_weight(self.depth, member)
+
+
+@register("resnet")
+class ResNet(Trunk):
+    """Residual (additive) connections between hidden layers, the paper's ResNet comparison."""
+
+    def __init__(self, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1):
+        super().__init__(in_dim, out_dim, depth, width, members)
+        dims = [in_dim] + [width] * depth
+        self.layers = nn.ModuleList(PackedLinear(a, b, members) for a, b in zip(dims[:-1], dims[1:]))
+
+    def features(self, x: Tensor) -> Tensor:
+        h = torch.relu(self.layers[0](x))
+        for layer in self.layers[1:]:
+            h = torch.relu(layer(h)) + h
+        return h
+
+    def penultimate_weight(self, member: int) -> Tensor:
+        return self.layers[-1].weight[member]
+
+
+def make_net(arch: str, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1) -> Trunk:
+    """Build a registered trunk; unknown names fail with the valid choices."""
+    if arch not in ARCHS:
+        raise ValueError(f"unknown arch {arch!r}; valid choices: {', '.join(sorted(ARCHS))}")
+    return ARCHS[arch](in_dim, out_dim, depth, width, members)
+
+
+def seeded_members(build: Callable[[int], nn.Module], seeds: list[int], salt: int) -> nn.Module:
+    """Build a K-member module whose member k is initialised exactly as a 1-member one built under seed k.
+
+    ``build(members)`` constructs the module; ``salt`` separates networks of one agent (policy, Q...).
+    A packed run of seeds (0, 1, 2) therefore starts member 1 where a single run of seed 1 starts.
+    """
+    packed = build(len(seeds))
+    with torch.no_grad():
+        for k, seed in enumerate(seeds):
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(seed * 1_000_003 + salt)
+                single = build(1)
+            for (name, p), (_, q) in zip(packed.named_parameters(), single.named_parameters()):
+                m = q.shape[0]  # sub-members per seed (2 for twin Q)
+                if p.shape[0] != m * len(seeds):
+                    raise ValueError(f"parameter {name} has no member axis: {tuple(p.shape)}")
+                p[k * m : (k + 1) * m].copy_(q)
+    return packed
+
+
+def param_count(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())

@@ -1,0 +1,231 @@
+"""Where runs are recorded. The training loop talks to a small ``Sink``; MLflow is one implementation.
+
+Metrics are buffered and written in batches at evaluation points (one ``log_batch`` per run),
+right before the checkpoint, so a resumed run never logs a step twice (see ``MLflowSink.open``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Protocol
+
+from d2rl.config import ConfigError, RunConfig
+
+
+def default_tracking_uri() -> str:
+    """``MLFLOW_TRACKING_URI`` if set, else a SQLite file under ``./results`` (ignored by git)."""
+    env = os.environ.get("MLFLOW_TRACKING_URI")
+    if env:
+        return env
+    return f"sqlite:///{Path('results').resolve() / 'mlflow.db'}"
+
+
+def run_tags(cfg: RunConfig, seed: int) -> dict[str, str]:
+    width = str(cfg.policy_width) if cfg.policy_width == cfg.q_width else f"{cfg.policy_width}/{cfg.q_width}"
+    return {
+        "algo": cfg.algo, "env": cfg.env, "obs": cfg.obs,
+        "policy_arch": cfg.policy_arch, "q_arch": cfg.q_arch,
+        "policy_depth": str(cfg.policy_depth), "q_depth": str(cfg.q_depth),
+        "policy_width": str(cfg.policy_width), "q_width": str(cfg.q_width), "width": width,
+        "seed": str(seed), "config_hash": cfg.member_hash(seed),
+        "git_commit": git_commit(), "versions": versions(),
+    }
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def versions() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    parts = []
+    for pkg in ("d2rl", "torch", "numpy", "gymnasium", "mujoco", "dm-control", "mlflow"):
+        try:
+            parts.append(f"{pkg}=={version(pkg)}")
+        except PackageNotFoundError:
+            pass
+    return " ".join(parts)
+
+
+class Sink(Protocol):
+    def open(self, cfg: RunConfig, tags: dict[str, str], params: dict[str, Any],
+             run_ids: list[str] | None = None) -> list[str]: ...
+    def log(self, member: int, metrics: dict[str, float], step: int) -> None: ...
+    def flush(self) -> None: ...
+    def log_artifact(self, member: int, path: Path) -> None: ...
+    def close(self, member: int, status: str = "FINISHED", reason: str | None = None) -> None: ...
+
+
+class MemorySink:
+    """Keeps everything in lists: for unit tests, and for runs that need no tracking store."""
+
+    def __init__(self) -> None:
+        self.metrics: dict[int, list[tuple[str, float, int]]] = defaultdict(list)
+        self.pending: dict[int, list[tuple[str, float, int]]] = defaultdict(list)
+        self.tags: dict[int, dict[str, str]] = {}
+        self.params: dict[str, Any] = {}
+        self.status: dict[int, tuple[str, str | None]] = {}
+        self.artifacts: dict[int, list[str]] = defaultdict(list)
+
+    def open(self, cfg, tags, params, run_ids=None):
+        self.params = params
+        for k, seed in enumerate(cfg.seeds):
+            self.tags[k] = {**run_tags(cfg, seed), **tags}
+        return run_ids or [f"mem-{k}" for k in range(len(cfg.seeds))]
+
+    def log(self, member, metrics, step):
+        self.pending[member].extend((name, float(v), step) for name, v in metrics.items())
+
+    def flush(self):
+        for k, rows in self.pending.items():
+            self.metrics[k].extend(rows)
+        self.pending.clear()
+
+    def log_artifact(self, member, path):
+        self.artifacts[member].append(Path(path).name)
+
+    def close(self, member, status="FINISHED", reason=None):
+        self.flush()
+        self.status[member] = (status, reason)
+
+    def curve(self, member: int, name: str = "eval/return") -> list[tuple[int, float]]:
+        return [(s, v) for n, v, s in self.metrics[member] if n == name]
+
+
+class MLflowSink:
+    """One MLflow run per packed member; batched metric writes; artifacts beside the SQLite store."""
+
+    def __init__(self, tracking_uri: str | None = None, experiment: str = "d2rl"):
+        import mlflow  # noqa: F401  (slow import, only when tracking)
+        from mlflow.tracking import MlflowClient
+
+        self.uri = tracking_uri or default_tracking_uri()
+        self.experiment = experiment
+        if self.uri.startswith("sqlite:///"):
+            Path(self.uri[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
+        self.client = MlflowClient(tracking_uri=self.uri)
+        self.run_ids: list[str] = []
+        self.pending: dict[int, list] = defaultdict(list)
+        self.floor: dict[int, int] = {}
+
+    def experiment_id(self) -> str:
+        return ensure_experiment(self.client, self.uri, self.experiment)
+
+    def open(self, cfg, tags, params, run_ids=None):
+        from mlflow.entities import Param, RunTag
+
+        exp_id = self.experiment_id()
+        if run_ids:  # resuming: same runs, and never log a step at or before what is already there
+            self.run_ids = list(run_ids)
+            for k, rid in enumerate(self.run_ids):
+                hist = self.client.get_metric_history(rid, "eval/return")
+                self.floor[k] = max((m.step for m in hist), default=-1)
+                self.client.set_tag(rid, "resumed", "true")
+                self.client.update_run(rid, status="RUNNING")
+            return self.run_ids
+        self.run_ids = []
+        flat = [Param(k, str(v)[:6000]) for k, v in sorted(params.items())]
+        for seed in cfg.seeds:
+            all_tags = {**run_tags(cfg, seed), **tags, "mlflow.runName": cfg.run_name(seed)}
+            mark_stale(self.client, exp_id, all_tags["config_hash"])
+            run = self.client.create_run(exp_id, run_name=cfg.run_name(seed),
+                                         tags={k: str(v) for k, v in all_tags.items()})
+            rid = run.info.run_id
+            seed_params = flat + [Param("seed", str(seed))]
+            for i in range(0, len(seed_params), 90):
+                self.client.log_batch(rid, params=seed_params[i : i + 90], tags=[RunTag("params_complete", "1")])
+            self.run_ids.append(rid)
+        return self.run_ids
+
+    def log(self, member, metrics, step):
+        if step <= self.floor.get(member, -1):
+            return
+        self.pending[member].extend((name, float(v), step) for name, v in metrics.items())
+
+    def flush(self):
+        import time
+
+        from mlflow.entities import Metric
+
+        ts = int(time.time() * 1000)
+        for k, rows in self.pending.items():
+            ms = [Metric(n, v, ts, s) for n, v, s in rows]
+            for i in range(0, len(ms), 900):
+                self.client.log_batch(self.run_ids[k], metrics=ms[i : i + 900])
+        self.pending.clear()
+
+    def log_artifact(self, member, path):
+        self.client.log_artifact(self.run_ids[member], str(path))
+
+    def close(self, member, status="FINISHED", reason=None):
+        self.flush()
+        rid = self.run_ids[member]
+        if reason:
+            self.client.set_tag(rid, "failure_reason", reason[:5000])
+        self.client.set_terminated(rid, status=status)
+
+
+def ensure_experiment(client, uri: str, name: str) -> str:
+    """Get or create the experiment; for a local SQLite store, artifacts go next to the database."""
+    exp = client.get_experiment_by_name(name)
+    if exp is not None:
+        return exp.experiment_id
+    location = None
+    if uri.startswith("sqlite:///"):
+        location = (Path(uri[len("sqlite:///"):]).parent / "mlartifacts").resolve().as_uri()
+    try:
+        return client.create_experiment(name, artifact_location=location)
+    except Exception:  # created concurrently by another process
+        exp = client.get_experiment_by_name(name)
+        if exp is None:
+            raise
+        return exp.experiment_id
+
+
+def mark_stale(client, exp_id: str, config_hash: str) -> None:
+    """A RUNNING run of this config that we are not resuming belongs to a dead process: mark it KILLED."""
+    stale = client.search_runs([exp_id], filter_string=f"tags.config_hash = '{config_hash}' and "
+                               "attributes.status = 'RUNNING'")
+    for r in stale:
+        client.set_tag(r.info.run_id, "failure_reason", "stale: its process died before the first checkpoint")
+        client.set_terminated(r.info.run_id, status="KILLED")
+
+
+def check_tracking_uri(uri: str) -> None:
+    """Fail fast (ConfigError) when the store cannot be reached or written."""
+    if uri.startswith("sqlite:///"):
+        path = Path(uri[len("sqlite:///"):])
+        parent = path.parent
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile(dir=parent):
+                pass
+        except OSError as e:
+            raise ConfigError(f"tracking URI {uri!r} is not writable: {e}") from None
+        return
+    if uri.startswith(("http://", "https://")):
+        import urllib.request
+
+        try:
+            urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=5)
+        except Exception as e:  # noqa: BLE001
+            raise ConfigError(f"tracking URI {uri!r} is unreachable ({e}); start the server or pass another "
+                              "--tracking-uri (sqlite:///path/mlflow.db or http://host:port)") from None
+        return
+    raise ConfigError(f"unsupported tracking URI {uri!r}; valid forms: sqlite:///<path>.db, http://<host>:<port>")
+
+
+def write_json(path: Path, obj: Any) -> Path:
+    path.write_text(json.dumps(obj, indent=2, sort_keys=True, default=str))
+    return path

@@ -1,0 +1,293 @@
+"""The training loop: K packed seeds, each with its own environment, replay and random streams.
+
+Read top to bottom: build envs and agent, maybe resume, then for every environment step act
+(uniform random during the start steps), store, update, and at every evaluation point evaluate,
+measure srank, flush metrics and checkpoint. A checkpoint holds everything needed to continue:
+weights, optimizers, replay, random states, step and the MLflow run ids.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from d2rl import agents, envs
+from d2rl.config import RunConfig, validate
+from d2rl.tracking import Sink, run_tags, write_json
+
+EVAL_SEED_OFFSET = 10_000  # evaluation envs get their own seeds, apart from the training envs
+LOG_EVERY = 1_000  # environment steps between train-metric points
+
+
+class NumericalFault(RuntimeError):
+    pass
+
+
+def _member_slice(sd: dict[str, torch.Tensor], k: int, K: int) -> dict[str, torch.Tensor]:
+    """Member k's tensors from a packed state dict (leading axis K*m becomes m)."""
+    out = {}
+    for name, t in sd.items():
+        m = t.shape[0] // K
+        out[name] = t[k * m : (k + 1) * m].contiguous()
+    return out
+
+
+def save_weights(agent: Any, k: int, path: Path) -> Path:
+    """Final weights of member k as safetensors (no pickle): ``<module>.<param>`` keys."""
+    from safetensors.torch import save_file
+
+    tensors = {}
+    for mod_name, mod in agent.modules().items():
+        for name, t in _member_slice(mod.state_dict(), k, agent.K).items():
+            tensors[f"{mod_name}.{name}"] = t.detach().cpu()
+    save_file(tensors, str(path))
+    return path
+
+
+def _atomic_save(obj: Any, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def load_checkpoint(path: Path) -> dict:
+    return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def make_replay(cfg: RunConfig, hp: Any, obs_shape: tuple[int, ...], act_dim: int):
+    capacity = max(1, min(hp.buffer_size, cfg.steps))
+    if cfg.obs == "pixels":
+        from d2rl.replay_pixels import FrameReplay
+
+        return FrameReplay(len(cfg.seeds), capacity, obs_shape, act_dim, list(cfg.seeds), device=cfg.device)
+    from d2rl.replay import ReplayBuffer
+
+    return ReplayBuffer(len(cfg.seeds), capacity, obs_shape, act_dim, list(cfg.seeds), device=cfg.device)
+
+
+def evaluate(agent: Any, eval_envs: list, episodes: int, device: torch.device) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and SD of the deterministic policy's return over ``episodes`` episodes, per member.
+
+    Members step in lockstep so the policy runs batched; a member that finished waits.
+    """
+    K = len(eval_envs)
+    returns: list[list[float]] = [[] for _ in range(K)]
+    obs = [e.reset()[0] for e in eval_envs]
+    ep_ret = np.zeros(K)
+    while min(len(r) for r in returns) < episodes:
+        act = agent.act(torch.as_tensor(np.stack(obs), device=device), explore=False).cpu().numpy()
+        for k, env in enumerate(eval_envs):
+            if len(returns[k]) >= episodes:
+                continue
+            o, r, term, trunc, _ = env.step(act[k])
+            ep_ret[k] += r
+            obs[k] = o
+            if term or trunc:
+                returns[k].append(ep_ret[k])
+                ep_ret[k] = 0.0
+                obs[k] = env.reset()[0]
+    arr = np.array(returns)
+    return arr.mean(1), arr.std(1)
+
+
+def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: bool = True,
+          progress: bool = True, tags: dict[str, str] | None = None) -> list[dict]:
+    """Train every member of ``cfg.seeds``; return one summary per member."""
+    validate(cfg)
+    torch.set_num_threads(int(os.environ.get("D2RL_THREADS", torch.get_num_threads())))
+    K, seeds = len(cfg.seeds), list(cfg.seeds)
+    hp = agents.hp_class(cfg.algo).resolve(cfg.hp_dict)
+    make_env = lambda s: envs.make(cfg.env, seed=s, obs=cfg.obs, action_repeat=cfg.action_repeat)
+    train_envs = [make_env(s) for s in seeds]
+    eval_envs = [make_env(s + EVAL_SEED_OFFSET) for s in seeds]
+    obs_shape = train_envs[0].observation_space.shape
+    act_dim = train_envs[0].action_space.shape[0]
+    with torch.random.fork_rng(devices=[]):
+        agent = agents.make(cfg, obs_shape, act_dim)
+    replay = make_replay(cfg, hp, obs_shape, act_dim)
+    action_rngs = [np.random.default_rng([s, 0xAC7]) for s in seeds]
+    srank_rngs = [np.random.default_rng([s, 0x5A2]) for s in seeds]
+
+    step, run_ids, resets = 0, None, 0
+    ckpt = Path(ckpt_dir) / "checkpoint.pt" if ckpt_dir else None
+    if resume and ckpt is not None and ckpt.exists():
+        state = load_checkpoint(ckpt)
+        if state["config_hash"] != cfg.trial_hash():
+            raise RuntimeError(f"checkpoint {ckpt} belongs to another config; remove it or use another ckpt_dir")
+        agent.load_state_dict(state["agent"])
+        replay.load_state_dict(state["replay"])
+        for rng, st in zip(action_rngs, state["action_rngs"]):
+            rng.bit_generator.state = st
+        step, run_ids, resets = int(state["step"]), state["run_ids"], int(state["resets"]) + 1
+
+    params = {**{f"cfg.{k}": v for k, v in cfg.to_dict().items() if k != "hp"},
+              **{f"hp.{k}": v for k, v in hp.to_dict().items()},
+              **{f"env.{k}": v for k, v in envs.describe(cfg.env, cfg.obs, cfg.action_repeat).items()}}
+    run_ids = sink.open(cfg, tags or {}, params, run_ids=run_ids)
+    try:
+        return _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_rngs, srank_rngs,
+                     step, resets, ckpt, progress)
+    except BaseException as e:  # a crash marks the runs FAILED (a SIGKILL leaves them RUNNING: resumable)
+        for k in range(K):
+            try:
+                sink.close(k, status="FAILED", reason=f"{type(e).__name__}: {e}")
+            except Exception as close_error:  # noqa: BLE001 - the original error matters more
+                print(f"could not mark run {k} FAILED: {close_error}")
+        raise
+
+
+def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_rngs, srank_rngs,
+          step, resets, ckpt, progress) -> list[dict]:
+    K, seeds, device = len(cfg.seeds), list(cfg.seeds), torch.device(cfg.device)
+    act_dim = train_envs[0].action_space.shape[0]
+    failed: dict[int, str] = {}
+    mean = None
+
+    # A resumed run starts fresh episodes, seeded from (seed, step) so that resuming is repeatable.
+    obs = np.stack([e.reset(seed=s + 7919 * resets if resets else s)[0] for e, s in zip(train_envs, seeds)])
+    for e, s in zip(eval_envs, seeds):
+        e.reset(seed=s + EVAL_SEED_OFFSET + 7919 * resets)
+    ep_ret, ep_len = np.zeros(K), np.zeros(K, dtype=int)
+    acc: dict[str, torch.Tensor] = {}
+    n_acc, t_log, s_log = 0, time.perf_counter(), step
+    last_eval = float("nan")
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.steps, initial=step, unit="step", dynamic_ncols=True, mininterval=1.0,
+                   desc=f"{cfg.algo}-{cfg.arch_label()} {cfg.env} x{K}")
+    start_steps, update_during_start = hp.start_steps, getattr(hp, "update_during_start", True)
+
+    while step < cfg.steps:
+        # ---- act ---------------------------------------------------------------------------
+        if step < start_steps:
+            act = np.stack([rng.uniform(-1.0, 1.0, act_dim) for rng in action_rngs]).astype(np.float32)
+        else:
+            act = agent.act(torch.as_tensor(obs, device=device), explore=True).cpu().numpy()
+        # ---- step every member's environment ----------------------------------------------
+        next_obs = np.empty_like(obs)
+        rew, term = np.zeros(K, np.float32), np.zeros(K, np.float32)
+        store_next = np.empty_like(obs)
+        for k, env in enumerate(train_envs):
+            o, r, te, tr, _ = env.step(act[k])
+            rew[k], term[k] = r, float(te)
+            store_next[k] = o
+            ep_ret[k] += r
+            ep_len[k] += 1
+            if te or tr:
+                if k not in failed:
+                    sink.log(k, {"train/episode_return": ep_ret[k], "train/episode_length": ep_len[k]}, step + 1)
+                ep_ret[k], ep_len[k] = 0.0, 0
+                o, _ = env.reset()
+            next_obs[k] = o
+        replay.add(torch.as_tensor(obs, device=device), torch.as_tensor(act, device=device),
+                   torch.as_tensor(rew, device=device), torch.as_tensor(store_next, device=device),
+                   torch.as_tensor(term, device=device))
+        obs = next_obs
+        step += 1
+        # ---- learn ---------------------------------------------------------------------------
+        if replay.size >= hp.batch_size and (update_during_start or step > start_steps):
+            for _ in range(hp.updates_per_step):
+                out = agent.update(replay.sample(hp.batch_size))
+            for name, v in out.items():
+                acc[name] = acc[name] + v if name in acc else v.clone()
+            n_acc += 1
+        # ---- log -----------------------------------------------------------------------------
+        if step % LOG_EVERY == 0 or step == cfg.steps:
+            now = time.perf_counter()
+            sps = (step - s_log) / max(now - t_log, 1e-9)
+            t_log, s_log = now, step
+            means = {n: (v / n_acc).cpu().numpy() for n, v in acc.items()} if n_acc else {}
+            for k in range(K):
+                if k in failed:
+                    continue
+                row = {n: float(v[k]) for n, v in means.items()}
+                bad = [n for n, v in row.items() if not math.isfinite(v)]
+                if bad:
+                    failed[k] = f"non-finite {', '.join(bad)} at step {step}"
+                    continue
+                sink.log(k, {**row, "perf/sps": sps}, step)
+            acc, n_acc = {}, 0
+            if bar is not None:
+                bar.set_postfix(sps=f"{sps * K:.0f}", eval=f"{last_eval:.1f}")
+        # ---- evaluate, srank, checkpoint ---------------------------------------------------
+        if step % cfg.eval_every == 0 or step == cfg.steps:
+            mean, sd = evaluate(agent, eval_envs, cfg.eval_episodes, device)
+            sr = srank_batch(agent, replay, cfg.srank_samples, srank_rngs)
+            for k in range(K):
+                if k in failed:
+                    continue
+                if not _weights_finite(agent, k):
+                    failed[k] = f"non-finite weights at step {step}"
+                    continue
+                sink.log(k, {"eval/return": mean[k], "eval/return_std": sd[k],
+                             **{n: v[k] for n, v in sr.items()}}, step)
+            last_eval = float(np.mean([mean[k] for k in range(K) if k not in failed] or [float("nan")]))
+            sink.flush()
+            if bar is not None:
+                bar.set_postfix(eval=f"{last_eval:.1f}")
+            if ckpt is not None:
+                _atomic_save({"step": step, "config_hash": cfg.trial_hash(), "agent": agent.state_dict(),
+                              "replay": replay.state_dict(), "run_ids": list(run_ids), "resets": resets,
+                              "action_rngs": [r.bit_generator.state for r in action_rngs]}, ckpt)
+        if bar is not None:
+            bar.update(1)
+        if len(failed) == K:
+            break
+
+    if bar is not None:
+        bar.close()
+    return _finish(cfg, agent, sink, run_ids, failed, mean)
+
+
+def _weights_finite(agent: Any, k: int) -> bool:
+    for mod in agent.modules().values():
+        for t in _member_slice(mod.state_dict(), k, agent.K).values():
+            if not torch.isfinite(t).all():
+                return False
+    return True
+
+
+@torch.no_grad()
+def srank_batch(agent: Any, replay: Any, n: int, rngs: list) -> dict[str, list[int]]:
+    """srank over a fixed batch: the same replay rows (drawn once per evaluation, seeded) per member."""
+    n = min(n, replay.size)
+    idx = torch.from_numpy(np.stack([rng.choice(replay.size, size=n, replace=False) for rng in rngs]))
+    b = replay.gather(idx.to(replay.device)) if hasattr(replay, "gather") else {
+        "obs": replay.obs[replay._rows, idx], "act": replay.act[replay._rows, idx]}
+    return agent.srank_metrics(b["obs"], b["act"])
+
+
+def _finish(cfg: RunConfig, agent: Any, sink: Sink, run_ids: list[str], failed: dict[int, str],
+            final: Any) -> list[dict]:
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, seed in enumerate(cfg.seeds):
+            if k in failed:
+                sink.close(k, status="FAILED", reason=failed[k])
+            else:
+                w = save_weights(agent, k, Path(tmp) / "weights.safetensors")
+                sink.log_artifact(k, w)
+                c = write_json(Path(tmp) / "config.json",
+                               {**cfg.for_seed(seed).to_dict(), "tags": run_tags(cfg, seed),
+                                "hp_resolved": agents.hp_class(cfg.algo).resolve(cfg.hp_dict).to_dict()})
+                sink.log_artifact(k, c)
+                sink.close(k, status="FINISHED")
+            out.append({"run_id": run_ids[k], "seed": seed, "status": "FAILED" if k in failed else "FINISHED",
+                        "final_return": None if final is None or k in failed else float(final[k]),
+                        "reason": failed.get(k)})
+    return out
