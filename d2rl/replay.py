@@ -27,8 +27,12 @@ class ReplayBuffer:
         self.rngs = [np.random.default_rng([s, 0x5EED]) for s in seeds]
         self._rows = torch.arange(members, device=self.device)[:, None]
 
-    def add(self, obs: Tensor, act: Tensor, rew: Tensor, next_obs: Tensor, done: Tensor) -> None:
-        """Append one transition per member (tensors ``[K, ...]``); ``done`` means terminated, not truncated."""
+    def add(self, obs: Tensor, act: Tensor, rew: Tensor, next_obs: Tensor, done: Tensor,
+            first: object = None) -> None:
+        """Append one transition per member (tensors ``[K, ...]``); ``done`` means terminated, not truncated.
+
+        ``first`` (episode starts) matters only to the pixel buffer, which stores frames once.
+        """
         i = self.ptr
         self.obs[:, i] = obs
         self.act[:, i] = act

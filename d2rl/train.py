@@ -161,6 +161,7 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
     for e, s in zip(eval_envs, seeds):
         e.reset(seed=s + EVAL_SEED_OFFSET + 7919 * resets)
     ep_ret, ep_len = np.zeros(K), np.zeros(K, dtype=int)
+    first = np.ones(K, dtype=bool)  # the observation starts an episode (pixel replay stores its stack)
     acc: dict[str, torch.Tensor] = {}
     n_acc, t_log, s_log = 0, time.perf_counter(), step
     last_eval = float("nan")
@@ -196,7 +197,8 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
             next_obs[k] = o
         replay.add(torch.as_tensor(obs, device=device), torch.as_tensor(act, device=device),
                    torch.as_tensor(rew, device=device), torch.as_tensor(store_next, device=device),
-                   torch.as_tensor(term, device=device))
+                   torch.as_tensor(term, device=device), first=first)
+        first = ep_len == 0
         obs = next_obs
         step += 1
         # ---- learn ---------------------------------------------------------------------------
