@@ -1,0 +1,114 @@
+"""Architectures: shapes, gradients, dense inputs, parameter counts, packed members, srank."""
+
+import pytest
+import torch
+from torch import nn
+
+from d2rl.nets import ARCHS, make_net, param_count, seeded_members
+from d2rl.srank import srank, srank_of
+
+IN, OUT, W = 7, 3, 16
+
+
+@pytest.mark.parametrize("arch", sorted(ARCHS))
+@pytest.mark.parametrize("depth", range(1, 9))
+@pytest.mark.parametrize("members", [1, 3])
+def test_shapes_and_gradients_reach_every_layer(arch, depth, members):
+    net = make_net(arch, IN, OUT, depth, W, members)
+    x = torch.randn(members, 5, IN)
+    y = net(x)
+    assert y.shape == (members, 5, OUT)
+    y.square().sum().backward()
+    for name, p in net.named_parameters():
+        assert p.grad is not None and p.grad.abs().sum() > 0, f"{arch} depth {depth}: no gradient at {name}"
+    assert net.packed_features(x).shape == (members, 5, W)
+
+
+@pytest.mark.parametrize("arch", sorted(ARCHS))
+def test_single_member_accepts_any_leading_shape(arch):
+    net = make_net(arch, IN, OUT, 3, W)
+    assert net(torch.randn(IN)).shape == (OUT,)
+    assert net(torch.randn(4, 2, IN)).shape == (4, 2, OUT)
+
+
+def test_wrong_member_axis_is_an_error():
+    net = make_net("mlp", IN, OUT, 2, W, members=3)
+    with pytest.raises(ValueError, match="K=3"):
+        net(torch.randn(2, 5, IN))
+
+
+def test_unknown_arch_names_choices():
+    with pytest.raises(ValueError, match="valid choices: d2rl, mlp, resnet"):
+        make_net("densenet", IN, OUT, 2, W)
+
+
+@pytest.mark.parametrize("depth", range(1, 9))
+def test_parameter_counts_match_the_paper_forms(depth):
+    mlp = param_count(make_net("mlp", IN, OUT, depth, W))
+    d2rl = param_count(make_net("d2rl", IN, OUT, depth, W))
+    resnet = param_count(make_net("resnet", IN, OUT, depth, W))
+    # mlp: first layer, L-1 square layers, head
+    assert mlp == (IN * W + W) + (depth - 1) * (W * W + W) + (W * OUT + OUT)
+    # d2rl: the paper's listing, nn.Linear(W + in, W) for every layer after the first
+    concat_form = nn.Sequential(nn.Linear(IN, W), *[nn.Linear(W + IN, W) for _ in range(depth - 1)], nn.Linear(W, OUT))
+    assert d2rl == param_count(concat_form)
+    assert d2rl - mlp == (depth - 1) * IN * W
+    assert resnet == mlp
+    assert param_count(make_net("d2rl", IN, OUT, depth, W, members=3)) == 3 * d2rl
+
+
+@pytest.mark.parametrize("depth", range(2, 9))
+def test_d2rl_layers_after_the_first_receive_the_input(depth):
+    """Hold h_1 fixed and change x: every later layer's output must move (dense connection)."""
+    torch.manual_seed(0)
+    net = make_net("d2rl", IN, OUT, depth, W)
+    x1, x2 = torch.randn(1, 4, IN), torch.randn(1, 4, IN)
+    h = torch.relu(net.first(x1))
+    s1, s2 = net.skip(x1).split(W, -1), net.skip(x2).split(W, -1)
+    for j, w_h in enumerate(net.hidden):
+        a = torch.baddbmm(s1[j], h, w_h)
+        b = torch.baddbmm(s2[j], h, w_h)
+        assert not torch.allclose(a, b), f"layer {j + 2} ignores the network input"
+    # and the fused form equals the paper's explicit concatenation
+    x = torch.randn(1, 6, IN)
+    h = torch.relu(net.first(x))
+    for layer in range(2, depth + 1):
+        w = net.layer_weight(layer, 0)
+        bias = net.skip.bias[0, 0, (layer - 2) * W : (layer - 1) * W]
+        h = torch.relu(torch.cat([h, x], -1) @ w + bias)
+    torch.testing.assert_close(h, net.features(x), rtol=1e-5, atol=1e-6)
+
+
+def test_resnet_adds_instead_of_concatenating():
+    net = make_net("resnet", IN, OUT, 3, W)
+    x = torch.randn(1, 4, IN)
+    h1 = torch.relu(net.layers[0](x))
+    h2 = torch.relu(net.layers[1](h1)) + h1
+    h3 = torch.relu(net.layers[2](h2)) + h2
+    torch.testing.assert_close(net.features(x), h3)
+
+
+@pytest.mark.parametrize("arch", sorted(ARCHS))
+def test_packed_member_equals_its_single_net(arch):
+    seeds = [3, 5, 8]
+    packed = seeded_members(lambda m: make_net(arch, IN, OUT, 4, W, m), seeds, salt=1)
+    x = torch.randn(3, 5, IN)
+    for k, s in enumerate(seeds):
+        single = seeded_members(lambda m: make_net(arch, IN, OUT, 4, W, m), [s], salt=1)
+        torch.testing.assert_close(packed(x)[k], single(x[k : k + 1])[0], rtol=1e-5, atol=1e-6)
+    # members are different networks
+    assert not torch.allclose(packed(x)[0], packed(x[[1, 0, 2]])[1])
+
+
+def test_srank_on_matrices_of_known_rank():
+    torch.manual_seed(0)
+    for r in (1, 5, 20):
+        m = torch.randn(200, r, dtype=torch.float64) @ torch.randn(r, 64, dtype=torch.float64)
+        assert srank_of(m) <= r
+        assert srank_of(m, delta=1e-9) == r
+    assert srank(torch.tensor([1.0, 1.0, 1.0, 1.0])) == 4
+    # 99% of the mass in the first value: srank 1
+    assert srank(torch.tensor([99.0, 0.5, 0.5])) == 1
+    assert srank(torch.tensor([98.0, 1.0, 1.0])) == 2
+    assert srank(torch.zeros(3)) == 0
+    assert srank_of(torch.eye(50)) == 50

@@ -1,0 +1,130 @@
+"""Training loop: reproducible curves, checkpoints that resume, numerical faults, learning."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from d2rl.config import RunConfig
+from d2rl.tracking import MemorySink, MLflowSink
+from d2rl.train import load_checkpoint, train
+
+TINY = RunConfig(algo="sac", env="gym:Pendulum-v1", policy_arch="d2rl", policy_depth=2, q_arch="d2rl", q_depth=2,
+                 policy_width=16, q_width=16, seeds=(0, 1), steps=600, eval_every=200, eval_episodes=1,
+                 hp=(("batch_size", 32), ("start_steps", 200)))
+
+
+def curves(sink: MemorySink, name: str = "eval/return"):
+    return [sink.curve(k, name) for k in sorted(sink.metrics)]
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ddpg"])
+def test_same_seed_same_curve(algo, tmp_path):
+    cfg = TINY.replace(algo=algo)
+    a, b = MemorySink(), MemorySink()
+    train(cfg, a, ckpt_dir=tmp_path / "a", progress=False)
+    train(cfg, b, ckpt_dir=tmp_path / "b", progress=False)
+    assert curves(a) == curves(b)
+    assert curves(a, "loss/q") == curves(b, "loss/q")
+    assert [s for s, _ in curves(a)[0]] == [200, 400, 600]
+    assert curves(a)[0] != curves(a)[1]  # seeds differ
+
+
+def test_packed_member_matches_single_run(tmp_path):
+    """Seed 1 packed with seed 0 starts, explores and samples as seed 1 alone (float tolerance)."""
+    packed, single = MemorySink(), MemorySink()
+    train(TINY, packed, ckpt_dir=tmp_path / "p", progress=False)
+    train(TINY.replace(seeds=(1,)), single, ckpt_dir=tmp_path / "s", progress=False)
+    p = packed.curve(1, "loss/q")
+    s = single.curve(0, "loss/q")
+    assert [x for x, _ in p] == [x for x, _ in s]
+    np.testing.assert_allclose([v for _, v in p], [v for _, v in s], rtol=1e-3)
+
+
+def test_metrics_and_tags(tmp_path):
+    sink = MemorySink()
+    out = train(TINY, sink, ckpt_dir=tmp_path, progress=False, tags={"artifact": "x"})
+    names = {n for n, _, _ in sink.metrics[0]}
+    for n in ("eval/return", "eval/return_std", "train/episode_return", "loss/q", "loss/policy", "loss/alpha",
+              "alpha", "perf/sps", "srank/q_features", "srank/q_weights", "srank/policy_features",
+              "srank/policy_weights"):
+        assert n in names, n
+    assert sink.tags[1]["seed"] == "1" and sink.tags[0]["artifact"] == "x"
+    assert sink.tags[0]["config_hash"] == TINY.member_hash(0) != TINY.member_hash(1)
+    assert [o["status"] for o in out] == ["FINISHED", "FINISHED"]
+    assert sink.artifacts[0] == ["weights.safetensors", "config.json"]
+    assert sink.params["hp.batch_size"] == 32 and sink.params["cfg.algo"] == "sac"
+    ck = load_checkpoint(tmp_path / "checkpoint.pt")  # weights_only=True
+    assert ck["step"] == 600 and ck["replay"]["size"] == 600
+
+
+def test_nan_fails_one_member_and_the_other_finishes(tmp_path, monkeypatch):
+    from d2rl.agents.sac import SAC
+
+    orig = SAC.update
+
+    def poisoned(self, b):
+        out = orig(self, b)
+        out["loss/q"] = out["loss/q"].clone()
+        out["loss/q"][1] = float("nan")
+        return out
+
+    monkeypatch.setattr(SAC, "update", poisoned)
+    sink = MemorySink()
+    out = train(TINY, sink, ckpt_dir=tmp_path, progress=False)
+    assert out[0]["status"] == "FINISHED"
+    assert out[1]["status"] == "FAILED" and "non-finite loss/q" in out[1]["reason"]
+    assert sink.status[1][0] == "FAILED"
+
+
+def test_resume_continues_the_same_runs_without_gaps(tmp_path, tmp_uri):
+    """A crash after the checkpoint at 400 steps: resuming continues at 400 into the same MLflow runs."""
+    cfg = TINY.replace(steps=800)
+    ckpt = tmp_path / "ck"
+
+    class Crash(Exception):
+        pass
+
+    class CrashingSink(MLflowSink):
+        def log(self, member, metrics, step):
+            if step > 500:
+                raise Crash("simulated crash")
+            super().log(member, metrics, step)
+
+    with pytest.raises(Crash):
+        train(cfg, CrashingSink(tmp_uri, "t"), ckpt_dir=ckpt, progress=False)
+    assert load_checkpoint(ckpt / "checkpoint.pt")["step"] == 400
+    sink = MLflowSink(tmp_uri, "t")
+    out = train(cfg, sink, ckpt_dir=ckpt, progress=False)
+    first_ids = load_checkpoint(ckpt / "checkpoint.pt")["run_ids"]
+    assert [o["run_id"] for o in out] == first_ids
+    for rid in first_ids:
+        steps = [m.step for m in sink.client.get_metric_history(rid, "eval/return")]
+        assert steps == [200, 400, 600, 800]
+        assert sink.client.get_run(rid).info.status == "FINISHED"
+    runs = sink.client.search_runs([sink.experiment_id()])
+    assert len(runs) == 2
+
+
+def test_dmc_states_smoke(tmp_path):
+    cfg = TINY.replace(env="dmc:cartpole-swingup", steps=400, seeds=(0,), eval_every=400)
+    sink = MemorySink()
+    out = train(cfg, sink, ckpt_dir=tmp_path, progress=False)
+    assert out[0]["status"] == "FINISHED" and math.isfinite(out[0]["final_return"])
+    assert sink.params["env.env_family"] == "dmc"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_learns_pendulum(algo, tmp_path):
+    """D2RL-4 beats a random policy (about -1200) by a clear margin: mean eval return > -400 in 10k steps."""
+    torch.set_num_threads(2)
+    cfg = RunConfig(algo=algo, env="gym:Pendulum-v1", policy_arch="d2rl", policy_depth=4, q_arch="d2rl",
+                    q_depth=4, policy_width=64, q_width=64, seeds=(0,), steps=10_000, eval_every=2_000,
+                    eval_episodes=10, hp=(("start_steps", 1000),))
+    sink = MemorySink()
+    out = train(cfg, sink, ckpt_dir=tmp_path, progress=False)
+    curve = sink.curve(0)
+    print(f"{algo} Pendulum-v1 d2rl-4 width 64, eval curve: {curve}")
+    assert out[0]["final_return"] > -400, curve
