@@ -1,0 +1,94 @@
+"""Learning-curve figures laid out like the paper's: one panel per environment, one curve per variant,
+mean ± SD over seeds shaded, x = environment steps."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from analysis.select import budget, env_label  # noqa: E402
+
+
+def curves(sel: pd.DataFrame, metric: str = "eval/return") -> pd.DataFrame:
+    """Mean and SD over seeds per (variant, env, step), on the steps that every seed evaluated at.
+
+    Columns: variant, env, step, mean, sd, n (seeds), dropped (steps not common to all seeds).
+    """
+    cols = ["variant", "env", "step", "mean", "sd", "n", "dropped"]
+    m = sel[sel["metric"] == metric]
+    out = []
+    for (variant, env), g in m.groupby(["variant", "env"], sort=False):
+        wide = g.pivot_table(index="step", columns="seed", values="value", aggfunc="last")
+        common = wide.dropna()
+        dropped = len(wide) - len(common)
+        n = wide.shape[1]
+        for step, row in common.iterrows():
+            sd = float(row.std(ddof=1)) if n > 1 else 0.0
+            out.append((variant, env, int(step), float(row.mean()), sd, n, dropped))
+    return pd.DataFrame(out, columns=cols)
+
+
+def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | None = None) -> list[Path]:
+    """Write ``<out_dir>/<artifact.name>.png`` and ``.pdf``; returns the paths."""
+    metric = metric or artifact.metric
+    data = curves(sel, metric)
+    envs = list(artifact.envs)
+    ncols = min(len(envs), 3) or 1
+    nrows = max(1, math.ceil(len(envs) / ncols))
+    b = budget(sel, metric)
+    caption_lines = textwrap.wrap(artifact.title, width=60 * ncols)
+    caption_lines += textwrap.wrap(f"used: {b.text()}; mean ± SD (sample) over seeds, shaded; curves on the "
+                                   "evaluation steps common to all seeds of a curve", width=60 * ncols)
+    fig_h = 3.5 * nrows
+    cap_h = 0.22 * (len(caption_lines) + 1)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, fig_h + cap_h), squeeze=False,
+                             layout="constrained")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    notes: list[str] = []
+    for i, env in enumerate(envs):
+        ax = axes[i // ncols][i % ncols]
+        d_env = data[data["env"] == env]
+        for j, v in enumerate(artifact.variants):
+            d = d_env[d_env["variant"] == v.label].sort_values("step")
+            if d.empty:
+                continue
+            c = colors[j % len(colors)]
+            n = int(d["n"].iloc[0])
+            ax.plot(d["step"], d["mean"], color=c, label=f"{v.label} (n={n})", lw=1.6,
+                    marker="o" if len(d) < 15 else None, ms=3)
+            ax.fill_between(d["step"], d["mean"] - d["sd"], d["mean"] + d["sd"], color=c, alpha=0.2, lw=0)
+            if len(d) == 1:  # a band of one point is invisible: draw the SD as an error bar
+                ax.errorbar(d["step"], d["mean"], yerr=d["sd"], color=c, capsize=3, lw=1)
+            if int(d["dropped"].iloc[0]):
+                notes.append(f"{env_label(env)}/{v.label}: {int(d['dropped'].iloc[0])} evaluation step(s) "
+                             "not shared by all seeds left out")
+        if d_env.empty:
+            ax.text(0.5, 0.5, "no finished runs", ha="center", va="center", transform=ax.transAxes,
+                    color="gray")
+        ax.set_title(env_label(env))
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(metric)
+        ax.grid(alpha=0.3)
+        if not d_env.empty:
+            ax.legend(fontsize=7, loc="best")
+    for k in range(len(envs), nrows * ncols):
+        axes[k // ncols][k % ncols].axis("off")
+    if notes:
+        caption_lines += textwrap.wrap("; ".join(notes), width=60 * ncols)
+        cap_h = 0.22 * (len(caption_lines) + 1)
+        fig.set_size_inches(4.6 * ncols, fig_h + cap_h)
+    fig.suptitle("\n".join(caption_lines), fontsize=9)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / f"{artifact.name}.png", out_dir / f"{artifact.name}.pdf"]
+    for p in paths:
+        fig.savefig(p, dpi=130)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,139 @@
+"""Which runs belong to an artifact, which are missing, what budget they really used, scores at a step.
+
+Runs are matched to an artifact by ``config_hash`` (``Artifact.member_hashes``), never by the
+``artifact`` tag: one run can serve several artifacts (Table 3 reuses Figure 4's TD3 runs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from analysis.load import FINISHED
+
+NO_RUN = "no finished run"
+
+
+def env_label(spec: str) -> str:
+    """`gym:Ant-v5` -> `Ant-v5`; `dmc:cheetah-run` -> `cheetah-run`."""
+    return spec.split(":", 1)[-1]
+
+
+def select(df: pd.DataFrame, artifact: Any, profile: str) -> pd.DataFrame:
+    """Finished runs that are members of ``artifact`` under ``profile``, with a ``variant`` column.
+
+    ``env`` and ``seed`` are taken from the declaration (they agree with the tags for a well-formed
+    store). When several finished runs share a config hash, the one that reached the highest step is
+    kept (ties: the smallest run id), so a retried run never counts twice.
+    """
+    members = artifact.member_hashes(profile)
+    fin = df[(df["status"] == FINISHED) & df["config_hash"].isin(members.keys())].copy()
+    if fin.empty:
+        return _with_member_cols(fin)
+    reach = fin.groupby(["config_hash", "run"])["step"].max().fillna(-1).reset_index()
+    reach = reach.sort_values(["config_hash", "step", "run"], ascending=[True, False, True])
+    keep = set(reach.drop_duplicates("config_hash")["run"])
+    fin = fin[fin["run"].isin(keep)]
+    fin = _with_member_cols(fin)
+    fin["variant"] = fin["config_hash"].map(lambda h: members[h][0])
+    fin["env"] = fin["config_hash"].map(lambda h: members[h][1])
+    fin["seed"] = fin["config_hash"].map(lambda h: int(members[h][2])).astype("Int64")
+    return fin[fin["metric"].notna()].reset_index(drop=True)
+
+
+def _with_member_cols(df: pd.DataFrame) -> pd.DataFrame:
+    if "variant" not in df.columns:
+        df = df.assign(variant=pd.Series(dtype=object, index=df.index))
+    return df
+
+
+def missing(df: pd.DataFrame, artifact: Any, profile: str) -> pd.DataFrame:
+    """Declared members without a finished run: artifact, variant, env, seed, config_hash, reason."""
+    members = artifact.member_hashes(profile)
+    runs = df.drop_duplicates("run")
+    rows = []
+    for h, (variant, env, seed) in members.items():
+        mine = runs[runs["config_hash"] == h]
+        if (mine["status"] == FINISHED).any():
+            continue
+        if mine.empty:
+            reason = "no run logged"
+        else:
+            parts = [f"run {r.run}: {r.reason or 'status ' + str(r.status)}" for r in mine.itertuples()]
+            reason = "; ".join(parts)
+        rows.append({"artifact": artifact.name, "variant": variant, "env": env, "seed": int(seed),
+                     "config_hash": h, "reason": reason})
+    cols = ["artifact", "variant", "env", "seed", "config_hash", "reason"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+@dataclass(frozen=True)
+class Budget:
+    """What the logged runs actually used (not what was declared)."""
+
+    max_step: int | None
+    seeds: tuple[int, ...]
+    min_seeds: int
+    max_seeds: int
+    widths: tuple[str, ...]
+    n_runs: int
+
+    def text(self) -> str:
+        if self.n_runs == 0:
+            return "no finished runs"
+        steps = f"{self.max_step:,} environment steps (last evaluation)" if self.max_step else "steps unknown"
+        per = (f"{self.max_seeds}" if self.min_seeds == self.max_seeds
+               else f"{self.min_seeds}–{self.max_seeds}")
+        seeds = f"seeds {{{', '.join(map(str, self.seeds))}}} ({per} per curve/cell)"
+        width = f"width {', '.join(self.widths)}" if self.widths else "width unknown"
+        return f"{steps}; {seeds}; {width}; {self.n_runs} finished run{'s' if self.n_runs != 1 else ''}"
+
+
+def budget(sel: pd.DataFrame, metric: str = "eval/return") -> Budget:
+    """Steps, seeds and widths of the selected runs, read from the data."""
+    if sel.empty:
+        return Budget(None, (), 0, 0, (), 0)
+    m = sel[sel["metric"] == metric] if (sel["metric"] == metric).any() else sel
+    max_step = int(m["step"].max()) if m["step"].notna().any() else None
+    per_cell = sel.groupby(["variant", "env"])["seed"].nunique()
+    widths = set()
+    for r in sel.drop_duplicates("run").itertuples():
+        pw, qw = r.policy_width, r.q_width
+        if pd.notna(pw) and pd.notna(qw) and pw != qw:
+            widths.add(f"policy {pw} / Q {qw}")
+        elif pd.notna(r.width):
+            widths.add(str(r.width))
+    seeds = tuple(sorted(int(s) for s in sel["seed"].dropna().unique()))
+    return Budget(max_step, seeds, int(per_cell.min()), int(per_cell.max()), tuple(sorted(widths)),
+                  int(sel["run"].nunique()))
+
+
+def score_step_of(profile: Any) -> list[int]:
+    """The profile's score steps, or its last step when it declares none."""
+    steps = list(getattr(profile, "score_steps", None) or [])
+    return steps or [int(profile.steps)]
+
+
+def scores_at(sel: pd.DataFrame, metric: str, step: int, tolerance: int | None) -> pd.DataFrame:
+    """One score per run: the ``metric`` value at the last evaluation at or below ``step``.
+
+    A run whose last evaluation at or below ``step`` lies more than ``tolerance`` steps before it
+    (one evaluation interval) has no score at that step. Columns: variant, env, seed, run, step, value.
+    """
+    m = sel[(sel["metric"] == metric) & sel["step"].notna() & (sel["step"] <= step)]
+    if tolerance is not None:
+        m = m[m["step"] > step - tolerance]
+    cols = ["variant", "env", "seed", "run", "step", "value"]
+    if m.empty:
+        return pd.DataFrame(columns=cols)
+    last = m.sort_values("step").groupby("run").tail(1)
+    return last[cols].sort_values(["variant", "env", "seed"]).reset_index(drop=True)
+
+
+def mean_sd(values: np.ndarray) -> tuple[float, float | None]:
+    """Mean and sample SD (n−1); SD is None for one value."""
+    v = np.asarray(values, dtype=float)
+    return float(v.mean()), (float(v.std(ddof=1)) if len(v) > 1 else None)

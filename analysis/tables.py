@@ -1,0 +1,397 @@
+"""Tables laid out like the paper's (Markdown and LaTeX booktabs), every number from logged runs.
+
+Score tables (Tables 1, 2): rows = environments, columns = variants, one block per score step.
+The srank table (Table 3): rows = network × srank definition, columns = environment × variant.
+A cell without data shows "—" and a footnote saying why. Paper values, when declared, appear
+only in a separate block labelled as the paper's printed numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from analysis.select import NO_RUN, budget, env_label, mean_sd, score_step_of, scores_at
+
+DASH = "—"
+SRANK_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("srank/policy_features", "Policy", "features"),
+    ("srank/policy_weights", "Policy", "weights"),
+    ("srank/q_features", "Q-network", "features"),
+    ("srank/q_weights", "Q-network", "weights"),
+)
+SRANK_DEFS = {
+    "features": "srank of the penultimate-layer activations over a fixed replay batch (Kumar et al. 2020)",
+    "weights": "srank of the penultimate-layer weight matrix (the D2RL paper's description)",
+}
+OBS_GROUP = {"pixels": "From pixels", "states": "From states"}
+
+
+@dataclass
+class Cell:
+    mean: float | None = None
+    sd: float | None = None
+    n: int = 0
+    note: str | None = None
+    bold: bool = False
+    decimals: int | None = None
+    raw: str | None = None  # preformatted text (paper values)
+
+    def mean_text(self) -> str:
+        return fmt(self.mean, self.decimals) if self.mean is not None else DASH
+
+    def sd_text(self) -> str | None:
+        if self.mean is None or self.raw is not None:
+            return None
+        if self.sd is None:
+            return f"(n={self.n})" if self.n == 1 else None
+        return fmt(self.sd, self.decimals if self.decimals is not None else _decimals(self.mean))
+
+
+@dataclass
+class Block:
+    title: str
+    rows: list[tuple[Any, str]]
+    cells: dict[tuple[Any, Any], Cell]
+
+
+@dataclass
+class Table:
+    name: str
+    title: str
+    header: list[str]
+    col_groups: list[tuple[str, list[Any]]]
+    col_labels: dict[Any, str]
+    blocks: list[Block]
+    paper_blocks: list[Block] = field(default_factory=list)
+
+    @property
+    def columns(self) -> list[Any]:
+        return [c for _, cols in self.col_groups for c in cols]
+
+
+# ---- formatting -------------------------------------------------------------------------------
+def _decimals(x: float) -> int:
+    a = abs(x)
+    return 0 if a >= 100 else 1 if a >= 10 else 2
+
+
+def fmt(x: float, decimals: int | None = None) -> str:
+    d = _decimals(x) if decimals is None else decimals
+    return f"{x:.{d}f}"
+
+
+def step_label(step: int) -> str:
+    """100000 -> 100K, 1000000 -> 1M, 2500 -> 2.5K."""
+    for unit, div in (("M", 1_000_000), ("K", 1_000)):
+        if step >= div:
+            v = step / div
+            return f"{v:g}{unit}"
+    return str(step)
+
+
+def set_decimals(blocks: list[Block]) -> None:
+    """One precision per table, from its largest mean (|x| >= 100: integers, as the paper prints)."""
+    means = [abs(c.mean) for b in blocks for c in b.cells.values() if c.mean is not None and c.raw is None]
+    d = _decimals(max(means)) if means else 0
+    for b in blocks:
+        for c in b.cells.values():
+            if c.decimals is None:
+                c.decimals = d
+
+
+def mark_best(block: Block, columns_by_group: list[list[Any]]) -> None:
+    """Bold the best mean per row within each column group (on the displayed value; ties all bold)."""
+    for row, _ in block.rows:
+        for cols in columns_by_group:
+            shown = {c: float(block.cells[(row, c)].mean_text()) for c in cols
+                     if (row, c) in block.cells and block.cells[(row, c)].mean is not None}
+            if not shown:
+                continue
+            best = max(shown.values())
+            for c, v in shown.items():
+                block.cells[(row, c)].bold = v == best
+
+
+# ---- building ---------------------------------------------------------------------------------
+def _declared_pairs(artifact: Any, profile: str) -> set[tuple[str, str]]:
+    return {(v, e) for v, e, _ in artifact.member_hashes(profile).values()}
+
+
+def _score_cell(sel: pd.DataFrame, metric: str, variant: str, env: str, step: int, tol: int | None,
+                declared: set[tuple[str, str]], decimals: int | None = None) -> Cell:
+    if (variant, env) not in declared:
+        return Cell(note="not part of the declared grid")
+    mine = sel[(sel["variant"] == variant) & (sel["env"] == env)]
+    if mine.empty:
+        return Cell(note=NO_RUN)
+    sc = scores_at(mine, metric, step, tol)
+    if sc.empty:
+        have = mine[mine["metric"] == metric]["step"]
+        last = f"last {metric} at step {int(have.max()):,}" if have.notna().any() else f"no {metric} logged"
+        return Cell(note=f"no eval at step {step:,} or within one evaluation interval below ({last})")
+    mean, sd = mean_sd(sc["value"].to_numpy())
+    return Cell(mean=mean, sd=sd, n=len(sc), decimals=decimals)
+
+
+def _groups(artifact: Any) -> list[tuple[str, list[str]]]:
+    obs = []
+    for v in artifact.variants:
+        if v.obs not in obs:
+            obs.append(v.obs)
+    if len(obs) < 2:
+        return [("", [v.label for v in artifact.variants])]
+    return [(OBS_GROUP.get(o, o), [v.label for v in artifact.variants if v.obs == o]) for o in obs]
+
+
+def _used_steps(sel: pd.DataFrame, metric: str, step: int, tol: int | None) -> list[int]:
+    sc = scores_at(sel, metric, step, tol)
+    return sorted(int(s) for s in sc["step"].unique())
+
+
+def score_table(sel: pd.DataFrame, artifact: Any, profile: str) -> Table:
+    prof = artifact.profile(profile)
+    metric = artifact.metric
+    tol = getattr(prof, "eval_every", None)
+    declared = _declared_pairs(artifact, profile)
+    groups = _groups(artifact)
+    rows = [(e, env_label(e)) for e in artifact.envs]
+    blocks, used = [], []
+    for step in score_step_of(prof):
+        cells = {(e, v.label): _score_cell(sel, metric, v.label, e, step, tol, declared)
+                 for e in artifact.envs for v in artifact.variants}
+        blocks.append(Block(f"{step_label(step)} step score", rows, cells))
+        u = _used_steps(sel, metric, step, tol)
+        if u and u != [step]:
+            used.append(f"{step_label(step)}: steps {', '.join(f'{s:,}' for s in u)}")
+    set_decimals(blocks)
+    for b in blocks:
+        mark_best(b, [cols for _, cols in groups])
+    header = [
+        f"Budget used (read from the logged runs): {budget(sel, metric).text()}.",
+        f"Cells: mean ± SD (sample, n−1) over seeds of `{metric}` (the mean return of the evaluation "
+        "episodes of the deterministic policy), taken at each run's last evaluation at or below the "
+        f"score step{f' and within one evaluation interval ({tol:,} steps) of it' if tol else ''}."
+        + (f" Evaluations used: {'; '.join(used)}." if used else ""),
+        "Bold: the best mean in each row" + (" within each observation group" if len(groups) > 1 else "")
+        + " (compared as displayed; ties are all bold).",
+    ]
+    table = Table(artifact.name, artifact.title, header, groups,
+                  {v.label: v.label for v in artifact.variants}, blocks)
+    if artifact.paper_values:
+        table.paper_blocks = paper_score_blocks(artifact)
+    return table
+
+
+def srank_table(sel: pd.DataFrame, artifact: Any, profile: str) -> Table:
+    prof = artifact.profile(profile)
+    tol = getattr(prof, "eval_every", None)
+    step = max(score_step_of(prof))
+    declared = _declared_pairs(artifact, profile)
+    col_groups = [(env_label(e), [(e, v.label) for v in artifact.variants]) for e in artifact.envs]
+    col_labels = {(e, v.label): v.label for e in artifact.envs for v in artifact.variants}
+    rows = [(m, f"{net} ({kind})") for m, net, kind in SRANK_ROWS]
+    cells = {(m, (e, v)): _score_cell(sel, m, v, e, step, tol, declared, decimals=0)
+             for m, _, _ in SRANK_ROWS for (e, v) in col_labels}
+    for c in cells.values():
+        c.sd = None  # the paper prints the mean over seeds, rounded
+    block = Block(f"{step_label(step)} steps", rows, cells)
+    mark_best(block, [cols for _, cols in col_groups])
+    header = [
+        f"Budget used (read from the logged runs): {budget(sel, 'srank/q_features').text()}.",
+        f"Cells: srank (δ = 0.01) at each run's last measurement at or below step {step:,}, mean over "
+        "seeds, rounded to the nearest integer. Higher is better; bold: the higher variant per "
+        "environment and row (ties all bold).",
+        *(f"Rows marked `{k}`: {d}." for k, d in SRANK_DEFS.items()),
+    ]
+    table = Table(artifact.name, artifact.title, header, col_groups, col_labels, [block])
+    if artifact.paper_values:
+        prow = [("policy", "Policy (paper: penultimate weights)"), ("q", "Q-network (paper: penultimate weights)")]
+        alias = {"policy": ["policy", "Policy", "pi"], "q": ["q", "Q", "Q-network", "q-network", "critic"]}
+        pcells = {(r, c): paper_cell(paper_lookup(artifact.paper_values, [alias[r], [c[0], env_label(c[0])], [c[1]]]))
+                  for r, _ in prow for c in col_labels}
+        table.paper_blocks.append(Block("1M steps (paper)", prow, pcells))
+    return table
+
+
+def build_table(sel: pd.DataFrame, artifact: Any, profile: str) -> Table:
+    if str(artifact.metric).startswith("srank"):
+        return srank_table(sel, artifact, profile)
+    return score_table(sel, artifact, profile)
+
+
+# ---- paper values -----------------------------------------------------------------------------
+def _norm(k: Any) -> str:
+    return str(k).lower().replace(" ", "").replace("_", "").replace(",", "")
+
+
+def paper_lookup(values: Any, path: list[list[Any]]) -> Any:
+    """Walk nested dicts; at each level accept any of the candidate keys (case/space-insensitive)."""
+    cur = values
+    for candidates in path:
+        if not isinstance(cur, dict):
+            return None
+        table = {_norm(k): v for k, v in cur.items()}
+        nxt = next((table[_norm(c)] for c in candidates if _norm(c) in table), None)
+        if nxt is None:
+            return None
+        cur = nxt
+    return None if isinstance(cur, dict) and not {"mean", "sd"} & set(cur) else cur
+
+
+def paper_cell(val: Any) -> Cell:
+    if val is None:
+        return Cell(note="not printed in the paper")
+    if isinstance(val, dict):
+        val = (val.get("mean"), val.get("sd"))
+    if isinstance(val, (list, tuple)):
+        m, s = (list(val) + [None])[:2]
+        return Cell(raw=f"{m:g} ± {s:g}" if s is not None else f"{m:g}")
+    if isinstance(val, (int, float)):
+        return Cell(raw=f"{val:g}")
+    return Cell(raw=str(val))
+
+
+def paper_score_blocks(artifact: Any) -> list[Block]:
+    """One block per top-level key of ``paper_values`` (``{score step: {env: {variant: value}}}``).
+
+    The blocks keep the paper's own score steps (e.g. 100K, 500K), whatever the profile's are.
+    """
+    rows = [(e, env_label(e)) for e in artifact.envs]
+    blocks = []
+    for key, per_env in artifact.paper_values.items():
+        title = f"{step_label(key)} step score" if isinstance(key, int) else str(key)
+        cells = {(e, v.label): paper_cell(paper_lookup(per_env, [[e, env_label(e)], [v.label]]))
+                 for e in artifact.envs for v in artifact.variants}
+        blocks.append(Block(f"{title} (paper)", rows, cells))
+    return blocks
+
+
+# ---- rendering --------------------------------------------------------------------------------
+class _Notes:
+    def __init__(self) -> None:
+        self.marks: dict[str, str] = {}
+
+    def mark(self, note: str) -> str:
+        if note not in self.marks:
+            self.marks[note] = "abcdefghijklmnopqrstuvwxyz"[len(self.marks) % 26]
+        return self.marks[note]
+
+
+def _cell_md(c: Cell, notes: _Notes, bold_ok: bool = True) -> str:
+    if c.raw is not None:
+        return c.raw
+    if c.mean is None:
+        return f"{DASH} ({notes.mark(c.note or NO_RUN)})"
+    m = c.mean_text()
+    m = f"**{m}**" if c.bold and bold_ok else m
+    sd = c.sd_text()
+    return m if sd is None else (f"{m} {sd}" if sd.startswith("(") else f"{m} ± {sd}")
+
+
+def _md_block(table: Table, block: Block, notes: _Notes) -> list[str]:
+    multi = len(table.col_groups) > 1
+    heads = [f"{g}: {table.col_labels[c]}" if multi and g else table.col_labels[c]
+             for g, cols in table.col_groups for c in cols]
+    lines = [f"| {block.title} | " + " | ".join(heads) + " |", "| --- |" + " ---: |" * len(heads)]
+    for row, label in block.rows:
+        vals = [_cell_md(block.cells[(row, c)], notes) for c in table.columns]
+        lines.append(f"| {label} | " + " | ".join(vals) + " |")
+    return lines
+
+
+def render_markdown(table: Table) -> str:
+    notes = _Notes()
+    out = [f"# {table.title}", "", "Generated by `d2rl-plot` from logged MLflow runs; no number is typed in.", ""]
+    out += [f"- {h}" for h in table.header] + [""]
+    for b in table.blocks:
+        out += _md_block(table, b, notes) + [""]
+    if notes.marks:
+        out += [f"({m}) {n}" + "  " for n, m in notes.marks.items()] + [""]
+    if table.paper_blocks:
+        out += ["## Paper (Sinha et al. 2020): the paper's printed values, not our runs", ""]
+        pnotes = _Notes()
+        for b in table.paper_blocks:
+            out += _md_block(table, b, pnotes) + [""]
+        if pnotes.marks:
+            out += [f"({m}) {n}" + "  " for n, m in pnotes.marks.items()] + [""]
+    return "\n".join(out)
+
+
+_TEX_ESC = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
+            "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
+            "—": "---", "–": "--", "±": r"$\pm$", "δ": r"$\delta$", "−": "-", "×": r"$\times$"}
+
+
+def tex(s: str) -> str:
+    s = s.replace("`", "")
+    return "".join(_TEX_ESC.get(ch, ch) for ch in s)
+
+
+def _cell_tex(c: Cell, notes: _Notes) -> str:
+    if c.raw is not None:
+        return tex(c.raw)
+    if c.mean is None:
+        return rf"---\textsuperscript{{{notes.mark(c.note or NO_RUN)}}}"
+    m = c.mean_text()
+    m = rf"\textbf{{{m}}}" if c.bold else m
+    sd = c.sd_text()
+    if sd is None:
+        return m
+    return f"{m} {tex(sd)}" if sd.startswith("(") else rf"{m} $\pm$ {sd}"
+
+
+def _tex_tabular(table: Table, blocks: list[Block], notes: _Notes) -> list[str]:
+    spec = "l|" + "|".join("c" * len(cols) for _, cols in table.col_groups)
+    lines = [rf"\begin{{tabular}}{{{spec}}}", r"\toprule"]
+    if len(table.col_groups) > 1:
+        groups = []
+        for i, (g, cols) in enumerate(table.col_groups):
+            sep = "c|" if i < len(table.col_groups) - 1 else "c"
+            groups.append(rf"\multicolumn{{{len(cols)}}}{{{sep}}}{{\textbf{{{tex(g)}}}}}")
+        lines += [" & " + " & ".join(groups) + r" \\", r"\midrule"]
+    for k, b in enumerate(blocks):
+        if k:
+            lines.append(r"\midrule")
+        heads = [rf"\textbf{{{tex(table.col_labels[c])}}}" for c in table.columns]
+        lines += [rf"\textbf{{{tex(b.title)}}} & " + " & ".join(heads) + r" \\", r"\midrule"]
+        for row, label in b.rows:
+            lines.append(tex(label) + " & " + " & ".join(_cell_tex(b.cells[(row, c)], notes)
+                                                         for c in table.columns) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    return lines
+
+
+def render_latex(table: Table) -> str:
+    notes = _Notes()
+    caption = tex(table.title) + ". " + " ".join(tex(h) for h in table.header)
+    out = ["% Generated by d2rl-plot from logged MLflow runs; do not edit by hand.",
+           r"\begin{table}[t]", r"\centering", r"\small", rf"\caption{{{caption}}}",
+           rf"\label{{tab:{table.name}}}"]
+    out += _tex_tabular(table, table.blocks, notes)
+    if notes.marks:
+        out += [r"\par\smallskip{\footnotesize"]
+        out += [rf"\textsuperscript{{{m}}} {tex(n)}\\" for n, m in notes.marks.items()]
+        out += ["}"]
+    if table.paper_blocks:
+        pnotes = _Notes()
+        out += [r"\par\medskip", r"\textbf{Paper (Sinha et al.\ 2020): printed values, not our runs}\par"]
+        out += _tex_tabular(table, table.paper_blocks, pnotes)
+        if pnotes.marks:
+            out += [r"\par{\footnotesize"] + [rf"\textsuperscript{{{m}}} {tex(n)}\\"
+                                              for n, m in pnotes.marks.items()] + ["}"]
+    out.append(r"\end{table}")
+    return "\n".join(out) + "\n"
+
+
+def write_table(sel: pd.DataFrame, artifact: Any, profile: str, out_dir: Path) -> list[Path]:
+    """Write ``<out_dir>/<artifact.name>.md`` and ``.tex``; returns the paths."""
+    table = build_table(sel, artifact, profile)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md, tx = out_dir / f"{artifact.name}.md", out_dir / f"{artifact.name}.tex"
+    md.write_text(render_markdown(table))
+    tx.write_text(render_latex(table))
+    return [md, tx]
