@@ -1,0 +1,128 @@
+"""How close is one SAC update to its matrix-multiply floor?  (speed issue, targets 1, 2 and 5)
+
+For each configuration this records every matmul the update runs (forward and backward), counts
+their FLOPs, and times exactly those matmuls alone at the same sizes in this process: that sum is
+the floor. The update's median wall time over the floor is the efficiency ratio.
+
+    python bench/bench_update.py                 # HalfCheetah-v5 shapes, width 256, batch 256
+    python bench/bench_update.py --threads 1 2   # also compare intra-op thread counts
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections import Counter
+
+import torch
+from torch.utils._python_dispatch import TorchDispatchMode
+
+from d2rl.agents import make
+from d2rl.config import RunConfig
+
+OBS, ACT = 17, 6  # HalfCheetah-v5
+aten = torch.ops.aten
+MATMULS = {aten.mm.default, aten.bmm.default, aten.addmm.default, aten.baddbmm.default}
+
+
+class RecordMatmuls(TorchDispatchMode):
+    """Collect (op, shapes) of every matmul dispatched while active."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: Counter = Counter()
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        if func in MATMULS:
+            a, b = (args[1], args[2]) if func in (aten.addmm.default, aten.baddbmm.default) else (args[0], args[1])
+            self.calls[(func, tuple(a.shape), tuple(b.shape), a.is_contiguous(), b.is_contiguous())] += 1
+        return func(*args, **(kwargs or {}))
+
+
+def flops(shape_a: tuple[int, ...], shape_b: tuple[int, ...]) -> int:
+    *batch, m, k = shape_a
+    n = shape_b[-1]
+    nb = 1
+    for d in batch:
+        nb *= d
+    return 2 * nb * m * k * n
+
+
+def time_matmul(shape_a, shape_b, contig_a, contig_b, repeats: int) -> float:
+    """Median seconds of one matmul at these sizes (bmm for 3-d, mm for 2-d), layout as in the update."""
+    a = torch.randn(*shape_a) if contig_a else torch.randn(*shape_a[:-2], shape_a[-1], shape_a[-2]).transpose(-1, -2)
+    b = torch.randn(*shape_b) if contig_b else torch.randn(*shape_b[:-2], shape_b[-1], shape_b[-2]).transpose(-1, -2)
+    f = torch.bmm if a.dim() == 3 else torch.mm
+    for _ in range(3):
+        f(a, b)
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        f(a, b)
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts)
+
+
+def make_agent(arch: str, depth: int, members: int, width: int):
+    cfg = RunConfig(algo="sac", policy_arch=arch, policy_depth=depth, q_arch=arch, q_depth=depth,
+                    policy_width=width, q_width=width, seeds=tuple(range(members)))
+    return make(cfg, (OBS,), ACT)
+
+
+def batch(members: int, size: int) -> dict[str, torch.Tensor]:
+    return {"obs": torch.randn(members, size, OBS), "act": torch.rand(members, size, ACT) * 2 - 1,
+            "rew": torch.randn(members, size), "next_obs": torch.randn(members, size, OBS),
+            "done": torch.zeros(members, size)}
+
+
+def measure(arch: str, depth: int, members: int, width: int, bsize: int, repeats: int) -> dict:
+    agent = make_agent(arch, depth, members, width)
+    b = batch(members, bsize)
+    for _ in range(5):
+        agent.update(b)
+    rec = RecordMatmuls()
+    with rec:
+        agent.update(b)
+    total_flops = sum(flops(a, bb) * n for (_, a, bb, _, _), n in rec.calls.items())
+    floor = sum(time_matmul(a, bb, ca, cb, repeats) * n for (_, a, bb, ca, cb), n in rec.calls.items())
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        agent.update(b)
+        times.append(time.perf_counter() - t)
+    t_update = statistics.median(times)
+    return {"config": f"{arch}-{depth} x{members}", "gflop": total_flops / 1e9, "rate": total_flops / floor / 1e9,
+            "floor_ms": floor * 1e3, "update_ms": t_update * 1e3, "ratio": t_update / floor,
+            "matmuls": sum(rec.calls.values())}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--width", type=int, default=256)
+    p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--repeats", type=int, default=30)
+    p.add_argument("--threads", type=int, nargs="+", default=[torch.get_num_threads()])
+    a = p.parse_args()
+    configs = [("mlp", 2, 1), ("d2rl", 4, 1), ("mlp", 4, 1), ("mlp", 2, 5), ("d2rl", 4, 5)]
+    for threads in a.threads:
+        torch.set_num_threads(threads)
+        print(f"\nSAC update, HalfCheetah-v5 shapes (obs {OBS}, act {ACT}), width {a.width}, batch {a.batch}, "
+              f"{threads} intra-op thread(s), torch {torch.__version__}")
+        print(f"{'config':<14}{'GFLOP':>8}{'GFLOP/s':>9}{'floor ms':>10}{'update ms':>11}{'ratio':>7}{'matmuls':>9}")
+        rows = {}
+        for arch, depth, k in configs:
+            r = measure(arch, depth, k, a.width, a.batch, a.repeats)
+            rows[r["config"]] = r
+            print(f"{r['config']:<14}{r['gflop']:>8.3f}{r['rate']:>9.1f}{r['floor_ms']:>10.2f}"
+                  f"{r['update_ms']:>11.2f}{r['ratio']:>7.2f}{r['matmuls']:>9}")
+        d, m = rows["d2rl-4 x1"], rows["mlp-4 x1"]
+        print(f"d2rl-4 / mlp-4 update time: {d['update_ms'] / m['update_ms']:.3f} "
+              f"(FLOP ratio {d['gflop'] / m['gflop']:.3f})")
+        p5 = rows["mlp-2 x5"]
+        print(f"5 packed mlp-2 seeds per update: {p5['update_ms']:.2f} ms = "
+              f"{p5['update_ms'] / rows['mlp-2 x1']['update_ms']:.2f}x one seed")
+
+
+if __name__ == "__main__":
+    main()
