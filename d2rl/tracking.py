@@ -103,6 +103,40 @@ class MemorySink:
         return [(s, v) for n, v, s in self.metrics[member] if n == name]
 
 
+def _retry(fn, *args, attempts: int = 8, **kwargs):
+    """Call an MLflow client method, retrying while SQLite is locked by another writer.
+
+    SQLite allows one writer at a time; concurrent trials wait and retry instead of failing.
+    A failed SQLite transaction is rolled back whole, so a retried ``log_batch`` never writes twice.
+    """
+    import random
+    import time
+
+    delay = 0.05
+    for i in range(attempts):
+        try:
+            return fn(*args, **kwargs)
+        except Exception as e:  # noqa: BLE001 - MlflowException wraps sqlalchemy's OperationalError
+            if "locked" not in str(e).lower() or i == attempts - 1:
+                raise
+            time.sleep(delay * (1 + random.random()))
+            delay = min(delay * 2, 2.0)
+    return None
+
+
+class _RetryingClient:
+    """An MlflowClient whose every call retries on a locked SQLite database."""
+
+    def __init__(self, client) -> None:
+        self._client = client
+
+    def __getattr__(self, name):
+        attr = getattr(self._client, name)
+        if not callable(attr):
+            return attr
+        return lambda *a, **k: _retry(attr, *a, **k)
+
+
 class MLflowSink:
     """One MLflow run per packed member; batched metric writes; artifacts beside the SQLite store."""
 
@@ -114,7 +148,7 @@ class MLflowSink:
         self.experiment = experiment
         if self.uri.startswith("sqlite:///"):
             Path(self.uri[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
-        self.client = MlflowClient(tracking_uri=self.uri)
+        self.client = _RetryingClient(MlflowClient(tracking_uri=self.uri))
         self.run_ids: list[str] = []
         self.pending: dict[int, list] = defaultdict(list)
         self.floor: dict[int, int] = {}
