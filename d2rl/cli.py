@@ -130,12 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     run = sub.add_parser("run", help="train one configuration, seeds packed in one process")
     add_run_arguments(run)
     rep = sub.add_parser("reproduce", help="run the grid behind a paper table or figure (Ray Tune)")
-    try:
-        from d2rl import sweep
-    except ImportError:  # pragma: no cover - sweep is part of the package
-        sweep = None
-    if sweep is not None:
-        sweep.add_arguments(rep)
+    from d2rl import sweep
+
+    sweep.add_arguments(rep)
     a = parser.parse_args(argv)
     if a.cmd == "run":
         return cmd_run(a, run)
