@@ -172,14 +172,20 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
         bar = tqdm(total=cfg.steps, initial=step, unit="step", dynamic_ncols=True, mininterval=1.0,
                    desc=f"{cfg.algo}-{cfg.arch_label()} {cfg.env} x{K}")
     start_steps, update_during_start = hp.start_steps, getattr(hp, "update_during_start", True)
+    # wall time per phase, to show where a run spends it (speed issue: evaluation and logging overhead)
+    clock = dict.fromkeys(("act", "env", "update", "eval", "log"), 0.0)
+    tick = time.perf_counter
 
     while step < cfg.steps:
         # ---- act ---------------------------------------------------------------------------
+        t0 = tick()
         if step < start_steps:
             act = np.stack([rng.uniform(-1.0, 1.0, act_dim) for rng in action_rngs]).astype(np.float32)
         else:
             act = agent.act(torch.as_tensor(obs, device=device), explore=True).cpu().numpy()
         # ---- step every member's environment ----------------------------------------------
+        t1 = tick()
+        clock["act"] += t1 - t0
         next_obs = np.empty_like(obs)
         rew, term = np.zeros(K, np.float32), np.zeros(K, np.float32)
         store_next = np.empty_like(obs)
@@ -202,12 +208,16 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
         obs = next_obs
         step += 1
         # ---- learn ---------------------------------------------------------------------------
+        t2 = tick()
+        clock["env"] += t2 - t1
         if replay.size >= hp.batch_size and (update_during_start or step > start_steps):
             for _ in range(hp.updates_per_step):
                 out = agent.update(replay.sample(hp.batch_size))
             for name, v in out.items():
                 acc[name] = acc[name] + v if name in acc else v.clone()
             n_acc += 1
+        t3 = tick()
+        clock["update"] += t3 - t2
         # ---- log -----------------------------------------------------------------------------
         if step % LOG_EVERY == 0 or step == cfg.steps:
             now = time.perf_counter()
@@ -228,8 +238,12 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
                 bar.set_postfix(sps=f"{sps * K:.0f}", eval=f"{last_eval:.1f}")
         # ---- evaluate, srank, checkpoint ---------------------------------------------------
         if step % cfg.eval_every == 0 or step == cfg.steps:
+            t4 = tick()
             mean, sd = evaluate(agent, eval_envs, cfg.eval_episodes, device)
             sr = srank_batch(agent, replay, cfg.srank_samples, srank_rngs)
+            t_eval = tick() - t4
+            clock["eval"] += t_eval
+            t3 += t_eval  # evaluation is not logging
             for k in range(K):
                 if k in failed:
                     continue
@@ -248,12 +262,18 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
                               "action_rngs": [r.bit_generator.state for r in action_rngs]}, ckpt)
         if bar is not None:
             bar.update(1)
+        clock["log"] += tick() - t3
         if len(failed) == K:
             break
 
     if bar is not None:
         bar.close()
-    return _finish(cfg, agent, sink, run_ids, failed, mean)
+    total = sum(clock.values())
+    split = {f"perf/time_{n}": v for n, v in clock.items()}
+    for k in range(K):
+        if k not in failed:
+            sink.log(k, {**split, "perf/time_total": total}, step)
+    return _finish(cfg, agent, sink, run_ids, failed, mean, split)
 
 
 def _weights_finite(agent: Any, k: int) -> bool:
@@ -275,7 +295,7 @@ def srank_batch(agent: Any, replay: Any, n: int, rngs: list) -> dict[str, list[i
 
 
 def _finish(cfg: RunConfig, agent: Any, sink: Sink, run_ids: list[str], failed: dict[int, str],
-            final: Any) -> list[dict]:
+            final: Any, split: dict[str, float]) -> list[dict]:
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         for k, seed in enumerate(cfg.seeds):
@@ -291,5 +311,5 @@ def _finish(cfg: RunConfig, agent: Any, sink: Sink, run_ids: list[str], failed: 
                 sink.close(k, status="FINISHED")
             out.append({"run_id": run_ids[k], "seed": seed, "status": "FAILED" if k in failed else "FINISHED",
                         "final_return": None if final is None or k in failed else float(final[k]),
-                        "reason": failed.get(k)})
+                        "reason": failed.get(k), "time": split})
     return out
