@@ -1,0 +1,57 @@
+# Figure 2 of the paper: does a plain MLP get better with depth? SAC on Ant, MLP depth 1/2/4/8
+# against D2RL depth 4. Every number below is either copied from the paper (with its place) or
+# marked as our choice in `notes`. Read by d2rl.experiments (strict: unknown keys are errors).
+name: figure2
+kind: figure
+title: "SAC on Ant: MLP depth 1, 2, 4, 8 vs D2RL depth 4 (mean ± SD over seeds)"
+claims: [1]          # paper-matrix claim 1: MLP worse beyond 2 layers; 1 layer too weak
+metric: eval/return
+envs:
+  - gym:Ant-v5       # paper: Ant-v2 (mujoco-py, gone); Gymnasium v5 includes contact forces (105-d)
+variants:
+  - {label: MLP-1,  algo: sac, obs: states, policy_arch: mlp,  policy_depth: 1, q_arch: mlp,  q_depth: 1}
+  - {label: MLP-2,  algo: sac, obs: states, policy_arch: mlp,  policy_depth: 2, q_arch: mlp,  q_depth: 2}
+  - {label: MLP-4,  algo: sac, obs: states, policy_arch: mlp,  policy_depth: 4, q_arch: mlp,  q_depth: 4}
+  - {label: MLP-8,  algo: sac, obs: states, policy_arch: mlp,  policy_depth: 8, q_arch: mlp,  q_depth: 8}
+  - {label: D2RL-4, algo: sac, obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
+baseline: MLP-2
+treatment: D2RL-4
+comparisons:
+  - [MLP-2, D2RL-4]
+  - [MLP-2, MLP-1]
+  - [MLP-2, MLP-4]
+  - [MLP-2, MLP-8]
+hyperparameters:
+  - algo: sac
+    source: "paper, appendix table 'Hyperparameters used for SAC in all the experiments'"
+    values: {batch_size: 256, lr_policy: 3.0e-4, lr_q: 3.0e-4, lr_alpha: 1.0e-4, gamma: 0.99, init_alpha: 0.1}
+  - algo: sac
+    source: "not in the paper: Haarnoja et al. 2018 as in pranz24/pytorch-soft-actor-critic (tau, replay, random start, target entropy -|A|)"
+    values: {tau: 0.005, target_entropy_scale: 1.0, buffer_size: 1000000, start_steps: 10000, updates_per_step: 1}
+profiles:
+  paper:
+    steps: 1000000             # our choice: the paper's axis is not labelled
+    seeds: [0, 1, 2, 3, 4]
+    width: 256                 # paper SAC table: 256 hidden units on Gym
+    eval_every: 10000          # our choice for 1M runs (100 points per curve)
+    eval_episodes: 10          # paper SAC table
+    start_steps: null          # the algorithm's value above (10000)
+  quick:
+    note: "10 members x 15k updates ~ 150k member-updates (~20 min at --max-concurrent 1); curves are not comparable to the paper"
+    steps: 16000
+    seeds: [0, 1]
+    width: 64
+    eval_every: 4000
+    eval_episodes: 3
+    start_steps: 1000
+  smoke:
+    note: "plumbing check only (under 2 minutes)"
+    steps: 600
+    seeds: [0]
+    width: 32
+    eval_every: 300
+    eval_episodes: 2
+    start_steps: 200
+notes:
+  - "Gymnasium Ant-v5 replaces Ant-v2: 105 observed values (contact forces included) instead of 111 (84 always zero)."
+  - "Budget 1M and evaluation every 10000 steps are our choices; the paper gives neither for this figure."

@@ -1,0 +1,50 @@
+# Figure 3 of the paper: SAC with MLP-2 vs D2RL-4 on five Gym MuJoCo tasks.
+name: figure3
+kind: figure
+title: "SAC on Gym MuJoCo: MLP-2 vs D2RL-4"
+claims: [2]          # D2RL-4 beats MLP-2 for SAC on Gym locomotion
+metric: eval/return
+envs:
+  - gym:Ant-v5
+  - gym:HalfCheetah-v5
+  - gym:Humanoid-v5
+  - gym:Hopper-v5
+  - gym:Walker2d-v5
+variants:
+  - {label: SAC,      algo: sac, obs: states, policy_arch: mlp,  policy_depth: 2, q_arch: mlp,  q_depth: 2}
+  - {label: SAC-D2RL, algo: sac, obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
+baseline: SAC
+treatment: SAC-D2RL
+hyperparameters:
+  - algo: sac
+    source: "paper, appendix table 'Hyperparameters used for SAC in all the experiments'"
+    values: {batch_size: 256, lr_policy: 3.0e-4, lr_q: 3.0e-4, lr_alpha: 1.0e-4, gamma: 0.99, init_alpha: 0.1}
+  - algo: sac
+    source: "not in the paper: Haarnoja et al. 2018 as in pranz24/pytorch-soft-actor-critic (tau, replay, random start, target entropy -|A|)"
+    values: {tau: 0.005, target_entropy_scale: 1.0, buffer_size: 1000000, start_steps: 10000, updates_per_step: 1}
+profiles:
+  paper:
+    steps: 1000000             # paper-matrix: 1M (Humanoid 1M is our choice)
+    seeds: [0, 1, 2, 3, 4]
+    width: 256
+    eval_every: 10000          # our choice for 1M runs
+    eval_episodes: 10
+    start_steps: null
+  quick:
+    note: "20 members x 7k updates ~ 140k member-updates"
+    steps: 8000
+    seeds: [0, 1]
+    width: 64
+    eval_every: 4000
+    eval_episodes: 3
+    start_steps: 1000
+  smoke:
+    steps: 600
+    seeds: [0]
+    width: 32
+    eval_every: 300
+    eval_episodes: 2
+    start_steps: 200
+notes:
+  - "Gymnasium -v5 tasks replace the paper's -v2 (mujoco-py). Humanoid at 1M steps is our choice."
+  - "Evaluation every 10000 steps is our choice for 1M runs."

@@ -1,0 +1,50 @@
+# Figure 4 of the paper: TD3 with MLP-2 vs D2RL-4 on four Gym MuJoCo tasks.
+# Table 3 (effective rank) reuses these runs: keep its variants and envs in step with this file.
+name: figure4
+kind: figure
+title: "TD3 on Gym MuJoCo: MLP-2 vs D2RL-4"
+claims: [2]          # D2RL-4 beats MLP-2 for TD3 on Gym locomotion (Table 3, claim 6, reads srank from these runs)
+metric: eval/return
+envs:
+  - gym:Ant-v5
+  - gym:HalfCheetah-v5
+  - gym:Hopper-v5
+  - gym:Walker2d-v5
+variants:
+  - {label: TD3,      algo: td3, obs: states, policy_arch: mlp,  policy_depth: 2, q_arch: mlp,  q_depth: 2}
+  - {label: TD3-D2RL, algo: td3, obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
+baseline: TD3
+treatment: TD3-D2RL
+hyperparameters:
+  - algo: td3
+    source: "Fujimoto et al. 2018, defaults of the authors' code sfujim/TD3 (main.py, TD3.py); the D2RL paper keeps the original values"
+    values: {batch_size: 256, lr_policy: 3.0e-4, lr_q: 3.0e-4, gamma: 0.99, tau: 0.005, policy_noise: 0.2,
+             noise_clip: 0.5, policy_delay: 2, exploration_noise: 0.1, n_q: 2, buffer_size: 1000000,
+             start_steps: 25000, updates_per_step: 1}
+profiles:
+  paper:
+    steps: 1000000
+    seeds: [0, 1, 2, 3, 4]
+    width: 256                 # sfujim/TD3: 256-256 (also the paper's Gym width)
+    eval_every: 10000          # our choice for 1M runs (sfujim/TD3 evaluates every 5000)
+    eval_episodes: 10
+    start_steps: null          # sfujim/TD3: 25000
+  quick:
+    note: "16 members x 11k updates ~ 176k member-updates"
+    steps: 12000
+    seeds: [0, 1]
+    width: 64
+    eval_every: 4000
+    eval_episodes: 3
+    start_steps: 1000
+  smoke:
+    steps: 600
+    seeds: [0]
+    width: 32
+    eval_every: 300
+    eval_episodes: 2
+    start_steps: 200
+notes:
+  - "Gymnasium -v5 tasks replace the paper's -v2."
+  - "sfujim/TD3's current defaults (256 units, lr 3e-4, batch 256, 25k random steps) differ from the 2018 paper's (400-300, lr 1e-3, batch 100, 10k); we use the code's."
+  - "Evaluation every 10000 steps is our choice for 1M runs."

@@ -1,0 +1,87 @@
+# Figure 5 of the paper: manipulation and locomotion beyond Gym. Each panel has its own
+# algorithm: SAC on Fetch Reach, Fetch Slide, Jaco Reach and Baxter block join+lift; DDPG+HER on
+# Fetch Slide; HIRO on AntMaze. Several families and algorithms are declared before they are
+# built: `d2rl-sweep reproduce --figure 5` refuses (naming what is missing) until they are.
+name: figure5
+kind: figure
+title: "Manipulation and locomotion: baseline vs D2RL (SAC, DDPG+HER, HIRO)"
+claims: [9]          # D2RL helps on manipulation and hierarchical tasks
+metric: eval/return
+envs:
+  - fetch:FetchReach-v4
+  - fetch:FetchSlide-v4
+  - manip:reach_site_features          # substitute for the paper's Jaco Reach (clvrai furniture): same robot and task family
+  - antmaze:AntMaze_UMaze-v5           # substitute for the HIRO paper's maze
+  - robosuite:TwoArmLift               # nearest maintained stand-in for Baxter block join+lift; not installable here yet
+variants:
+  - {label: SAC,           algo: sac,      obs: states, policy_arch: mlp,  policy_depth: 2, q_arch: mlp,  q_depth: 2}
+  - {label: SAC-D2RL,      algo: sac,      obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
+  - {label: DDPG-HER,      algo: ddpg_her, obs: states, policy_arch: mlp,  policy_depth: 3, q_arch: mlp,  q_depth: 3}
+  - {label: DDPG-HER-D2RL, algo: ddpg_her, obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
+  - {label: HIRO,          algo: hiro,     obs: states, policy_arch: mlp,  policy_depth: 2, q_arch: mlp,  q_depth: 2}
+  - {label: HIRO-D2RL,     algo: hiro,     obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
+baseline: SAC
+treatment: SAC-D2RL
+comparisons:
+  - [SAC, SAC-D2RL]
+  - [DDPG-HER, DDPG-HER-D2RL]
+  - [HIRO, HIRO-D2RL]
+panels:
+  - {title: "Fetch Reach SAC",  env: fetch:FetchReach-v4,        variants: [SAC, SAC-D2RL]}
+  - {title: "Fetch Slide SAC",  env: fetch:FetchSlide-v4,        variants: [SAC, SAC-D2RL]}
+  - {title: "Fetch Slide HER",  env: fetch:FetchSlide-v4,        variants: [DDPG-HER, DDPG-HER-D2RL]}
+  - {title: "Jaco Reach SAC (dm_control reach_site_features)", env: manip:reach_site_features, variants: [SAC, SAC-D2RL]}
+  - {title: "AntMaze HIRO (Gymnasium-Robotics U-maze)",        env: antmaze:AntMaze_UMaze-v5,  variants: [HIRO, HIRO-D2RL]}
+  - {title: "Baxter Block Join+Lift (robosuite TwoArmLift)",   env: robosuite:TwoArmLift,      variants: [SAC, SAC-D2RL]}
+hyperparameters:
+  - algo: sac
+    source: "paper, appendix table 'Hyperparameters used for SAC in all the experiments'"
+    values: {batch_size: 256, lr_policy: 3.0e-4, lr_q: 3.0e-4, lr_alpha: 1.0e-4, gamma: 0.99, init_alpha: 0.1}
+  - algo: sac
+    source: "not in the paper: Haarnoja et al. 2018 as in pranz24/pytorch-soft-actor-critic (tau, replay, random start, target entropy -|A|)"
+    values: {tau: 0.005, target_entropy_scale: 1.0, buffer_size: 1000000, start_steps: 10000, updates_per_step: 1}
+  - algo: ddpg_her
+    source: "Andrychowicz et al. 2017 (HER) with DDPG, as in openai/baselines her and TianhongDai/hindsight-experience-replay: 3 hidden layers of 256, lr 1e-3, polyak 0.95, gamma 0.98, 'future' strategy k 4, noise 0.2, random eps 0.3, action L2 1.0, 40 updates per 2-episode cycle"
+    note: "names to be checked against the agent's hyperparameter dataclass when ddpg_her is built"
+    values: {batch_size: 256, lr_policy: 1.0e-3, lr_q: 1.0e-3, gamma: 0.98, tau: 0.05, exploration_noise: 0.2,
+             random_eps: 0.3, action_l2: 1.0, replay_k: 4, buffer_size: 1000000, updates_per_cycle: 40,
+             episodes_per_cycle: 2}
+  - algo: hiro
+    source: "Nachum et al. 2018 (HIRO, tensorflow/models research/efficient-hrl): TD3 at both levels, goal period c 10, off-policy correction with 10 candidate goals"
+    note: "names and values to be checked against the authors' code when hiro is built"
+    values: {meta_period: 10, relabel_candidates: 10, batch_size: 100, lr_policy: 1.0e-4, lr_q: 1.0e-3,
+             gamma: 0.99, tau: 0.005, buffer_size: 200000}
+profiles:
+  paper:
+    steps: 1000000                       # our choice where the paper gives no axis (robosuite)
+    env_steps:
+      fetch:FetchReach-v4: 50000         # our choice: the paper's Fetch axes are in thousands of steps
+      fetch:FetchSlide-v4: 1000000       # our choice (shared with Figure 7's Fetch Slide HER runs)
+      manip:reach_site_features: 3000000 # paper-matrix: Jaco 3M steps
+      antmaze:AntMaze_UMaze-v5: 2000000  # our choice
+    seeds: [0, 1, 2, 3, 4]
+    width: 256                           # Gym width; HER's own 256
+    eval_every: 5000
+    eval_episodes: 10
+    start_steps: null
+  quick:
+    note: "24 members x ~8k updates ~ 190k member-updates"
+    steps: 8000
+    env_steps: {fetch:FetchReach-v4: 4000}
+    seeds: [0, 1]
+    width: 64
+    eval_every: 2000
+    eval_episodes: 5
+    start_steps: 1000
+  smoke:
+    steps: 600
+    seeds: [0]
+    width: 32
+    eval_every: 300
+    eval_episodes: 2
+    start_steps: 200
+notes:
+  - "The paper's Jaco Reach and Baxter block join+lift (clvrai furniture) have no maintained package: Jaco is replaced by dm_control.manipulation reach_site_features (same robot, same task family); Baxter by robosuite TwoArmLift (declared; robosuite is not in this environment). Figures say so in their captions."
+  - "SAC on Fetch sees the goal concatenated to the observation (paper); HER uses the sparse reward and goal relabelling."
+  - "DDPG-HER's baseline is HER's own 3 x 256 network (the original code), not MLP-2; D2RL-4 replaces it."
+  - "Budgets marked 'our choice' are not given by the paper."

@@ -1,0 +1,52 @@
+# Figure 6a of the paper (ablation): which network gets D2RL? SAC on Ant.
+name: figure6a
+kind: figure
+title: "SAC on Ant, ablation: D2RL on the policy only, the Q only, both, neither"
+claims: [7]          # both beats either alone; Q-only beats policy-only
+metric: eval/return
+envs:
+  - gym:Ant-v5
+variants:
+  - {label: Neither,     algo: sac, obs: states, policy_arch: mlp,  policy_depth: 2, q_arch: mlp,  q_depth: 2}
+  - {label: Policy-only, algo: sac, obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: mlp,  q_depth: 2}
+  - {label: Q-only,      algo: sac, obs: states, policy_arch: mlp,  policy_depth: 2, q_arch: d2rl, q_depth: 4}
+  - {label: Both,        algo: sac, obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
+baseline: Neither
+treatment: Both
+comparisons:
+  - [Neither, Both]
+  - [Policy-only, Both]
+  - [Q-only, Both]
+  - [Policy-only, Q-only]
+hyperparameters:
+  - algo: sac
+    source: "paper, appendix table 'Hyperparameters used for SAC in all the experiments'"
+    values: {batch_size: 256, lr_policy: 3.0e-4, lr_q: 3.0e-4, lr_alpha: 1.0e-4, gamma: 0.99, init_alpha: 0.1}
+  - algo: sac
+    source: "not in the paper: Haarnoja et al. 2018 as in pranz24/pytorch-soft-actor-critic (tau, replay, random start, target entropy -|A|)"
+    values: {tau: 0.005, target_entropy_scale: 1.0, buffer_size: 1000000, start_steps: 10000, updates_per_step: 1}
+profiles:
+  paper:
+    steps: 1000000
+    seeds: [0, 1, 2, 3, 4]
+    width: 256
+    eval_every: 10000          # our choice for 1M runs
+    eval_episodes: 10
+    start_steps: null
+  quick:
+    note: "8 members x 15k updates ~ 120k member-updates; the same budget as figure2 quick, so Neither/Both share its MLP-2/D2RL-4 runs"
+    steps: 16000
+    seeds: [0, 1]
+    width: 64
+    eval_every: 4000
+    eval_episodes: 3
+    start_steps: 1000
+  smoke:
+    steps: 600
+    seeds: [0]
+    width: 32
+    eval_every: 300
+    eval_episodes: 2
+    start_steps: 200
+notes:
+  - "'Neither' is the MLP-2 baseline and 'Both' is D2RL-4: the same configs as Figure 2's MLP-2 and D2RL-4, so with equal profiles the runs are shared (same config_hash)."

@@ -1,0 +1,51 @@
+# Figure 6b of the paper (ablation): how deep can D2RL go? SAC on Ant.
+name: figure6b
+kind: figure
+title: "SAC on Ant, ablation: D2RL depth 2, 4, 6, 8"
+claims: [8]          # deeper D2RL (8) only moderately worse than 4
+metric: eval/return
+envs:
+  - gym:Ant-v5
+variants:
+  - {label: D2RL-2, algo: sac, obs: states, policy_arch: d2rl, policy_depth: 2, q_arch: d2rl, q_depth: 2}
+  - {label: D2RL-4, algo: sac, obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
+  - {label: D2RL-6, algo: sac, obs: states, policy_arch: d2rl, policy_depth: 6, q_arch: d2rl, q_depth: 6}
+  - {label: D2RL-8, algo: sac, obs: states, policy_arch: d2rl, policy_depth: 8, q_arch: d2rl, q_depth: 8}
+baseline: D2RL-4
+treatment: D2RL-8
+comparisons:
+  - [D2RL-4, D2RL-8]
+  - [D2RL-4, D2RL-2]
+  - [D2RL-4, D2RL-6]
+hyperparameters:
+  - algo: sac
+    source: "paper, appendix table 'Hyperparameters used for SAC in all the experiments'"
+    values: {batch_size: 256, lr_policy: 3.0e-4, lr_q: 3.0e-4, lr_alpha: 1.0e-4, gamma: 0.99, init_alpha: 0.1}
+  - algo: sac
+    source: "not in the paper: Haarnoja et al. 2018 as in pranz24/pytorch-soft-actor-critic (tau, replay, random start, target entropy -|A|)"
+    values: {tau: 0.005, target_entropy_scale: 1.0, buffer_size: 1000000, start_steps: 10000, updates_per_step: 1}
+profiles:
+  paper:
+    steps: 1000000
+    seeds: [0, 1, 2, 3, 4]
+    width: 256
+    eval_every: 10000          # our choice for 1M runs
+    eval_episodes: 10
+    start_steps: null
+  quick:
+    note: "8 members x 11k updates ~ 88k member-updates (depth 6 and 8 cost 2-3x a depth-2 update)"
+    steps: 12000
+    seeds: [0, 1]
+    width: 64
+    eval_every: 4000
+    eval_episodes: 3
+    start_steps: 1000
+  smoke:
+    steps: 600
+    seeds: [0]
+    width: 32
+    eval_every: 300
+    eval_episodes: 2
+    start_steps: 200
+notes:
+  - "'baseline' here is D2RL-4 (the paper's default) and 'treatment' the deepest, D2RL-8: the claim compares them."

@@ -1,0 +1,48 @@
+# Figure 7 of the paper (appendix): DDPG+HER on Fetch PickAndPlace, Push, Slide; baseline vs D2RL.
+name: figure7
+kind: figure
+title: "Fetch with DDPG+HER (appendix): baseline vs D2RL"
+claims: [9]
+metric: eval/return
+envs:
+  - fetch:FetchPickAndPlace-v4
+  - fetch:FetchPush-v4
+  - fetch:FetchSlide-v4
+variants:
+  - {label: DDPG-HER,      algo: ddpg_her, obs: states, policy_arch: mlp,  policy_depth: 3, q_arch: mlp,  q_depth: 3}
+  - {label: DDPG-HER-D2RL, algo: ddpg_her, obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
+baseline: DDPG-HER
+treatment: DDPG-HER-D2RL
+hyperparameters:
+  - algo: ddpg_her
+    source: "Andrychowicz et al. 2017 (HER) with DDPG, as in openai/baselines her and TianhongDai/hindsight-experience-replay: 3 hidden layers of 256, lr 1e-3, polyak 0.95, gamma 0.98, 'future' strategy k 4, noise 0.2, random eps 0.3, action L2 1.0, 40 updates per 2-episode cycle"
+    note: "names to be checked against the agent's hyperparameter dataclass when ddpg_her is built"
+    values: {batch_size: 256, lr_policy: 1.0e-3, lr_q: 1.0e-3, gamma: 0.98, tau: 0.05, exploration_noise: 0.2,
+             random_eps: 0.3, action_l2: 1.0, replay_k: 4, buffer_size: 1000000, updates_per_cycle: 40,
+             episodes_per_cycle: 2}
+profiles:
+  paper:
+    steps: 1000000            # our choice (HER's 50 epochs on one worker would be 250k; Push/PickAndPlace need more)
+    seeds: [0, 1, 2, 3, 4]
+    width: 256                # HER's own
+    eval_every: 5000
+    eval_episodes: 10
+    start_steps: null
+  quick:
+    note: "12 members x 15k steps; HER updates 0.4 per step: ~ 72k member-updates"
+    steps: 15000
+    seeds: [0, 1]
+    width: 64
+    eval_every: 5000
+    eval_episodes: 5
+    start_steps: 1000
+  smoke:
+    steps: 600
+    seeds: [0]
+    width: 32
+    eval_every: 300
+    eval_episodes: 2
+    start_steps: 200
+notes:
+  - "Success rate is the natural metric for Fetch; the paper plots returns. Both are to be logged when the fetch family exists."
+  - "Fetch Slide HER runs are shared with Figure 5's panel (same config, same config_hash) when the profiles agree (paper: 1M both)."

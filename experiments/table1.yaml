@@ -1,0 +1,108 @@
+# Table 1 of the paper: DM Control benchmark, CURL from pixels and SAC from states, each with
+# MLP-2, ResNet-4 and D2RL-4 trunks; scores (mean ± SD over 5 seeds) at 100K and 500K env steps.
+name: table1
+kind: table
+title: "DM Control: CURL (pixels) and SAC (states) with MLP-2, ResNet-4, D2RL-4; scores at 100K and 500K steps"
+claims: [3, 4]       # 3: D2RL more sample-efficient (most at 100K); 4: dense beats residual
+metric: eval/return
+envs:
+  - dmc:finger-spin
+  - dmc:cartpole-swingup
+  - dmc:reacher-easy
+  - dmc:cheetah-run
+  - dmc:walker-walk
+  - dmc:ball_in_cup-catch
+variants:
+  - {label: CURL,        algo: curl, obs: pixels, policy_arch: mlp,    policy_depth: 2, q_arch: mlp,    q_depth: 2}
+  - {label: CURL-ResNet, algo: curl, obs: pixels, policy_arch: resnet, policy_depth: 4, q_arch: resnet, q_depth: 4}
+  - {label: CURL-D2RL,   algo: curl, obs: pixels, policy_arch: d2rl,   policy_depth: 4, q_arch: d2rl,   q_depth: 4}
+  - {label: SAC,         algo: sac,  obs: states, policy_arch: mlp,    policy_depth: 2, q_arch: mlp,    q_depth: 2}
+  - {label: SAC-ResNet,  algo: sac,  obs: states, policy_arch: resnet, policy_depth: 4, q_arch: resnet, q_depth: 4}
+  - {label: SAC-D2RL,    algo: sac,  obs: states, policy_arch: d2rl,   policy_depth: 4, q_arch: d2rl,   q_depth: 4}
+baseline: CURL
+treatment: CURL-D2RL
+comparisons:
+  - [CURL, CURL-D2RL]
+  - [SAC, SAC-D2RL]
+  - [CURL-ResNet, CURL-D2RL]   # claim 4: dense vs residual
+  - [SAC-ResNet, SAC-D2RL]
+hyperparameters:
+  - algo: sac
+    source: "paper, appendix table 'Hyperparameters used for SAC in all the experiments'"
+    values: {batch_size: 256, lr_policy: 3.0e-4, lr_q: 3.0e-4, lr_alpha: 1.0e-4, gamma: 0.99, init_alpha: 0.1}
+  - algo: sac
+    source: "not in the paper: Haarnoja et al. 2018 (tau 0.005, target entropy -|A|, replay 1e6); random start 1000 steps as in SAC-AE (Yarats et al. 2019, cited by the paper for the DM Control width)"
+    values: {tau: 0.005, target_entropy_scale: 1.0, buffer_size: 1000000, start_steps: 1000, updates_per_step: 1}
+  - algo: curl
+    source: "paper, appendix table 'Hyperparameters used for DMControl CURL experiments'"
+    values: {batch_size: 128, lr_policy: 3.0e-4, lr_q: 3.0e-4, lr_encoder: 3.0e-4, lr_alpha: 1.0e-4,
+             alpha_beta1: 0.5, gamma: 0.99, tau: 0.01, encoder_tau: 0.05, target_update_every: 2,
+             init_alpha: 0.1, buffer_size: 100000, start_steps: 1000, latent_dim: 50, num_filters: 32,
+             num_conv_layers: 4, frame_stack: 3, image_size: 84}
+  - algo: curl
+    envs: [dmc:cheetah-run]
+    source: "paper, appendix CURL table: batch size 512 for cheetah, 128 for the rest"
+    values: {batch_size: 512}
+paper_source: "paper Table 1 (label tab:DML_resutls), copied as printed: mean ± SD over 5 seeds; bold: true where the paper prints the mean in bold. The CURL column is, per the paper, CURL's own published numbers."
+paper_values:     # THE PAPER'S NUMBERS, for side-by-side display only; never ours
+  100000:
+    dmc:finger-spin:       {CURL: {mean: 767, sd: 57}, CURL-ResNet: {mean: 548, sd: 120}, CURL-D2RL: {mean: 837, sd: 18, bold: true},
+                            SAC: {mean: 459, sd: 48}, SAC-ResNet: {mean: 551, sd: 57}, SAC-D2RL: {mean: 627, sd: 107, bold: true}}
+    dmc:cartpole-swingup:  {CURL: {mean: 582, sd: 142}, CURL-ResNet: {mean: 327, sd: 101}, CURL-D2RL: {mean: 836, sd: 34, bold: true},
+                            SAC: {mean: 717, sd: 14}, SAC-ResNet: {mean: 701, sd: 24}, SAC-D2RL: {mean: 751, sd: 12, bold: true}}
+    dmc:reacher-easy:      {CURL: {mean: 538, sd: 233}, CURL-ResNet: {mean: 526, sd: 79}, CURL-D2RL: {mean: 754, sd: 168, bold: true},
+                            SAC: {mean: 752, sd: 121, bold: true}, SAC-ResNet: {mean: 626, sd: 112}, SAC-D2RL: {mean: 675, sd: 203}}
+    dmc:cheetah-run:       {CURL: {mean: 299, sd: 48, bold: true}, CURL-ResNet: {mean: 230, sd: 17}, CURL-D2RL: {mean: 253, sd: 57},
+                            SAC: {mean: 587, sd: 58}, SAC-ResNet: {mean: 633, sd: 28}, SAC-D2RL: {mean: 721, sd: 43, bold: true}}
+    dmc:walker-walk:       {CURL: {mean: 403, sd: 24}, CURL-ResNet: {mean: 275, sd: 57}, CURL-D2RL: {mean: 540, sd: 143, bold: true},
+                            SAC: {mean: 132, sd: 43}, SAC-ResNet: {mean: 456, sd: 89, bold: true}, SAC-D2RL: {mean: 354, sd: 159, bold: true}}
+    dmc:ball_in_cup-catch: {CURL: {mean: 769, sd: 43}, CURL-ResNet: {mean: 450, sd: 169}, CURL-D2RL: {mean: 880, sd: 48, bold: true},
+                            SAC: {mean: 867, sd: 42}, SAC-ResNet: {mean: 880, sd: 22, bold: true}, SAC-D2RL: {mean: 891, sd: 33, bold: true}}
+  500000:
+    dmc:finger-spin:       {CURL: {mean: 926, sd: 45}, CURL-ResNet: {mean: 896, sd: 59}, CURL-D2RL: {mean: 970, sd: 14, bold: true},
+                            SAC: {mean: 899, sd: 29}, SAC-ResNet: {mean: 917, sd: 21}, SAC-D2RL: {mean: 961, sd: 8, bold: true}}
+    dmc:cartpole-swingup:  {CURL: {mean: 841, sd: 45}, CURL-ResNet: {mean: 833, sd: 9}, CURL-D2RL: {mean: 859, sd: 8, bold: true},
+                            SAC: {mean: 884, sd: 2}, SAC-ResNet: {mean: 885, sd: 4}, SAC-D2RL: {mean: 885, sd: 2}}
+    dmc:reacher-easy:      {CURL: {mean: 929, sd: 44, bold: true}, CURL-ResNet: {mean: 900, sd: 48}, CURL-D2RL: {mean: 929, sd: 62, bold: true},
+                            SAC: {mean: 973, sd: 23, bold: true}, SAC-ResNet: {mean: 969, sd: 34, bold: true}, SAC-D2RL: {mean: 952, sd: 30}}
+    dmc:cheetah-run:       {CURL: {mean: 518, sd: 28, bold: true}, CURL-ResNet: {mean: 459, sd: 108}, CURL-D2RL: {mean: 386, sd: 115},
+                            SAC: {mean: 781, sd: 65}, SAC-ResNet: {mean: 807, sd: 69}, SAC-D2RL: {mean: 842, sd: 75, bold: true}}
+    dmc:walker-walk:       {CURL: {mean: 902, sd: 43}, CURL-ResNet: {mean: 807, sd: 134}, CURL-D2RL: {mean: 931, sd: 24, bold: true},
+                            SAC: {mean: 959, sd: 16, bold: true}, SAC-ResNet: {mean: 972, sd: 8, bold: true}, SAC-D2RL: {mean: 964, sd: 14, bold: true}}
+    dmc:ball_in_cup-catch: {CURL: {mean: 959, sd: 27}, CURL-ResNet: {mean: 960, sd: 8}, CURL-D2RL: {mean: 955, sd: 15},
+                            SAC: {mean: 976, sd: 12}, SAC-ResNet: {mean: 970, sd: 19}, SAC-D2RL: {mean: 972, sd: 13}}
+profiles:
+  paper:
+    steps: 500000
+    seeds: [0, 1, 2, 3, 4]
+    width: 1024               # paper: 1024 hidden units on DM Control (SAC and CURL tables)
+    eval_every: 5000          # our choice; the scores are read at 100K and 500K
+    eval_episodes: 10         # paper
+    start_steps: null         # the algorithms' values above (SAC 1000, CURL 1000)
+    score_steps: [100000, 500000]
+  quick:
+    note: "72 members; SAC ~36 x 3.5k updates, CURL ~36 x ~500 pixel updates at batch 32 (the conv encoder dominates); scores are not comparable to the paper's"
+    steps: 4000
+    seeds: [0, 1]
+    width: 64
+    eval_every: 2000
+    eval_episodes: 2
+    start_steps: 500
+    score_steps: [2000, 4000]
+    hp:
+      curl: {batch_size: 32}
+  smoke:
+    steps: 600
+    seeds: [0]
+    width: 32
+    eval_every: 300
+    eval_episodes: 1
+    start_steps: 200
+    score_steps: [300, 600]
+    hp:
+      curl: {batch_size: 16}
+notes:
+  - "Pixels: 100x100 renders cropped to 84x84, frame stack 3, action repeat per the paper's CURL table (2 finger-spin, walker-walk; 8 cartpole-swingup; 4 otherwise): the env family default, so action_repeat stays 0 here."
+  - "Steps count environment steps (after action repeat), as the paper's '100K step score' does."
+  - "The SAC random-start 1000 steps is our choice (SAC-AE); the paper gives none."
+  - "CURL-ResNet and SAC-ResNet: 'resnet' trunk of depth 4, same widths as D2RL, adding instead of concatenating (paper-matrix)."

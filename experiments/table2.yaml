@@ -1,0 +1,65 @@
+# Table 2 of the paper: TD3 from states on the Real-World RL suite's combined challenges
+# (easy and medium) for walker-walk and cartpole-swingup; scores at 100K and 500K steps.
+name: table2
+kind: table
+title: "Real-World RL suite (combined challenges easy, medium): TD3 vs TD3-D2RL at 100K and 500K steps"
+claims: [5]          # D2RL degrades less from easy to medium
+metric: eval/return
+envs:
+  - rwrl:walker-walk-easy
+  - rwrl:walker-walk-medium
+  - rwrl:cartpole-swingup-easy
+  - rwrl:cartpole-swingup-medium
+variants:
+  - {label: TD3,      algo: td3, obs: states, policy_arch: mlp,  policy_depth: 2, q_arch: mlp,  q_depth: 2}
+  - {label: TD3-D2RL, algo: td3, obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
+baseline: TD3
+treatment: TD3-D2RL
+hyperparameters:
+  - algo: td3
+    source: "Fujimoto et al. 2018, defaults of the authors' code sfujim/TD3 (main.py, TD3.py); the D2RL paper keeps the original values"
+    values: {batch_size: 256, lr_policy: 3.0e-4, lr_q: 3.0e-4, gamma: 0.99, tau: 0.005, policy_noise: 0.2,
+             noise_clip: 0.5, policy_delay: 2, exploration_noise: 0.1, n_q: 2, buffer_size: 1000000,
+             start_steps: 25000, updates_per_step: 1}
+paper_source: "paper Table 2 (label tab:RWRLresults), copied as printed: mean ± SD over 5 seeds; bold: true where the paper prints the mean in bold"
+paper_values:     # THE PAPER'S NUMBERS, for side-by-side display only; never ours
+  100000:
+    rwrl:walker-walk-easy:        {TD3: {mean: 67, sd: 8, bold: true}, TD3-D2RL: {mean: 69, sd: 11, bold: true}}
+    rwrl:walker-walk-medium:      {TD3: {mean: 38, sd: 8}, TD3-D2RL: {mean: 60, sd: 9, bold: true}}
+    rwrl:cartpole-swingup-easy:   {TD3: {mean: 96, sd: 24}, TD3-D2RL: {mean: 142, sd: 18, bold: true}}
+    rwrl:cartpole-swingup-medium: {TD3: {mean: 67, sd: 2}, TD3-D2RL: {mean: 102, sd: 13, bold: true}}
+  500000:
+    rwrl:walker-walk-easy:        {TD3: {mean: 79, sd: 10, bold: true}, TD3-D2RL: {mean: 77, sd: 8, bold: true}}
+    rwrl:walker-walk-medium:      {TD3: {mean: 44, sd: 8}, TD3-D2RL: {mean: 69, sd: 6, bold: true}}
+    rwrl:cartpole-swingup-easy:   {TD3: {mean: 102, sd: 24}, TD3-D2RL: {mean: 171, sd: 32, bold: true}}
+    rwrl:cartpole-swingup-medium: {TD3: {mean: 68, sd: 2}, TD3-D2RL: {mean: 138, sd: 16, bold: true}}
+profiles:
+  paper:
+    steps: 500000
+    seeds: [0, 1, 2, 3, 4]
+    width: 256                # our choice: TD3's own 256 (sfujim/TD3); the paper's 1024 for DM Control is stated for SAC/CURL
+    eval_every: 5000
+    eval_episodes: 10
+    start_steps: null         # sfujim/TD3: 25000
+    score_steps: [100000, 500000]
+  quick:
+    note: "16 members x 11k updates ~ 176k member-updates"
+    steps: 12000
+    seeds: [0, 1]
+    width: 64
+    eval_every: 6000
+    eval_episodes: 2
+    start_steps: 1000
+    score_steps: [6000, 12000]
+  smoke:
+    steps: 600
+    seeds: [0]
+    width: 32
+    eval_every: 300
+    eval_episodes: 1
+    start_steps: 200
+    score_steps: [300, 600]
+notes:
+  - "The Real-World RL suite is not installable here: rwrl:<domain>-<task>-<challenge> are our own wrappers over dm_control built from ../shared/specs/rwrl-combined-challenges.md (combined challenge easy / medium)."
+  - "The paper's values are low (tens to hundreds) for tasks whose dm_control returns reach 1000: the paper does not say how it scaled them; compare shapes, not levels."
+  - "Width 256 is our choice (TD3's own); the paper does not state TD3's width on the RWRL suite."

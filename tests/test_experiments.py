@@ -1,0 +1,203 @@
+"""The declarations under experiments/: they load, validate, and give the paper's grids."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from d2rl import experiments as E
+from d2rl.config import ConfigError
+
+REPO = Path(__file__).resolve().parent.parent
+
+# (cells, runs) of the paper profile: the matrix of ../shared/specs/paper-matrix.md with 5 seeds.
+PAPER_GRID = {
+    "figure2": (5, 25),     # 5 variants x Ant
+    "figure3": (10, 50),    # 2 x 5 Gym tasks
+    "figure4": (8, 40),     # 2 x 4 Gym tasks
+    "figure5": (12, 60),    # 6 panels x 2 variants
+    "figure6a": (4, 20),
+    "figure6b": (4, 20),
+    "figure7": (6, 30),     # 2 x 3 Fetch tasks
+    "table1": (36, 180),    # 6 DMC tasks x 6 variants
+    "table2": (8, 40),      # 2 x 4 RWRL challenges
+    "table3": (8, 40),      # Figure 4's runs
+}
+
+
+@pytest.fixture(scope="module")
+def arts():
+    return E.load_all()
+
+
+def test_all_ten_load(arts):
+    assert list(arts) == list(E.ARTIFACTS)
+    for name, a in arts.items():
+        raw = yaml.safe_load((REPO / "experiments" / f"{name}.yaml").read_text())
+        assert raw["name"] == name and a.kind in E.KINDS and a.claims and a.title
+        assert a.baseline in a.labels and a.treatment in a.labels
+        for p in E.PROFILES:
+            prof = a.profile(p)
+            assert prof.seeds and prof.steps > 0 and prof.score_steps
+            assert all(s % prof.eval_every == 0 for s in prof.score_steps)
+
+
+@pytest.mark.parametrize("name", list(PAPER_GRID))
+def test_paper_grid_matches_matrix(arts, name):
+    cells, runs = PAPER_GRID[name]
+    trials = arts[name].trials("paper")
+    assert len(trials) == cells
+    assert sum(len(t.cfg.seeds) for t in trials) == runs
+    assert all(t.cfg.seeds == (0, 1, 2, 3, 4) for t in trials)
+    assert len(arts[name].member_hashes("paper")) == runs
+
+
+def test_table1_layout(arts):
+    t1 = arts["table1"]
+    assert t1.labels == ["CURL", "CURL-ResNet", "CURL-D2RL", "SAC", "SAC-ResNet", "SAC-D2RL"]
+    assert {(v.algo, v.obs) for v in t1.variants} == {("curl", "pixels"), ("sac", "states")}
+    assert [(v.policy_arch, v.policy_depth) for v in t1.variants[:3]] == [("mlp", 2), ("resnet", 4), ("d2rl", 4)]
+    assert len(t1.envs) == 6 and t1.profile("paper").score_steps == [100000, 500000]
+    batch = {(t.variant.label, t.env): t.cfg.hp_dict["batch_size"] for t in t1.trials("paper")}
+    assert batch["CURL", "dmc:cheetah-run"] == 512 and batch["CURL", "dmc:walker-walk"] == 128
+    assert batch["SAC", "dmc:cheetah-run"] == 256  # the SAC table: 256 everywhere
+    assert all(t.cfg.policy_width == t.cfg.q_width == 1024 for t in t1.trials("paper"))
+    pv = t1.paper_values
+    assert pv[100000]["dmc:finger-spin"]["CURL-D2RL"] == {"mean": 837, "sd": 18, "bold": True}
+    assert pv[500000]["dmc:cheetah-run"]["CURL"]["mean"] == 518 and t1.paper_source
+
+
+def test_paper_hyperparameters(arts):
+    sac = arts["figure3"].trials("paper")[0].cfg
+    assert sac.policy_width == 256 and sac.eval_episodes == 10
+    hp = sac.hp_dict
+    assert (hp["lr_policy"], hp["lr_q"], hp["lr_alpha"], hp["batch_size"], hp["gamma"], hp["init_alpha"]) == (
+        3e-4, 3e-4, 1e-4, 256, 0.99, 0.1)
+    td3 = arts["figure4"].trials("paper")[0].cfg.hp_dict
+    assert td3["start_steps"] == 25000 and td3["policy_delay"] == 2
+    assert all(g.source for a in arts.values() for g in a.hyperparameters)
+
+
+def test_profiles_override(arts):
+    t = arts["table1"].trials("smoke")
+    curl = next(x for x in t if x.variant.algo == "curl" and x.env == "dmc:cheetah-run")
+    assert curl.cfg.hp_dict["batch_size"] == 16  # profile beats the env-specific group
+    assert curl.cfg.hp_dict["start_steps"] == 200 and curl.cfg.steps == 600
+    assert curl.tags == {"artifact": "table1", "profile": "smoke", "variant": "CURL"}
+    f5 = arts["figure5"].trials("paper")
+    steps = {t.env: t.cfg.steps for t in f5}
+    assert steps["manip:reach_site_features"] == 3_000_000 and steps["fetch:FetchReach-v4"] == 50_000
+
+
+def test_seed_override(arts):
+    t = arts["figure2"].trials("paper", seeds=[3, 4])
+    assert all(x.cfg.seeds == (3, 4) for x in t)
+    with pytest.raises(ConfigError, match="duplicate"):
+        arts["figure2"].trials("paper", seeds=[1, 1])
+
+
+def test_table3_reuses_figure4(arts):
+    t3, f4 = arts["table3"], arts["figure4"]
+    assert t3.reuses == "figure4" and not t3.profiles and t3.metric.startswith("srank/")
+    for p in E.PROFILES:
+        td3 = {h: v for h, v in f4.member_hashes(p).items() if v[0].startswith("TD3")}
+        assert t3.member_hashes(p) == td3
+        assert all(t.tags["artifact"] == "figure4" for t in t3.trials(p))
+    assert t3.paper_values["q"]["gym:Ant-v5"] == {"TD3": 153, "TD3-D2RL": 180}
+
+
+def test_quick_budgets_fit_the_machine(arts):
+    from d2rl.sweep import estimate
+
+    for name, a in arts.items():
+        if a.reuses:
+            continue
+        updates = sum(estimate(t.cfg)["updates"] for t in a.trials("quick"))
+        assert updates <= 250_000, name
+        smoke = sum(estimate(t.cfg)["env_steps"] for t in a.trials("smoke"))
+        assert smoke <= 40_000, name
+
+
+def test_missing_names_unbuilt_pieces(arts):
+    for name in ("figure2", "figure3", "figure4", "figure6a", "figure6b", "table3"):
+        assert arts[name].missing("smoke") == [], name
+    text = "\n".join(arts["figure5"].missing("paper"))
+    for piece in ("'fetch'", "'manip'", "'antmaze'", "'robosuite'", "'ddpg_her'", "'hiro'"):
+        assert piece in text
+    assert any("'rwrl'" in m for m in arts["table2"].missing("paper"))
+
+
+# ---- strictness ----------------------------------------------------------------------------------
+def _write(tmp_path: Path, name: str, mutate) -> Path:
+    raw = yaml.safe_load((REPO / "experiments" / f"{name}.yaml").read_text())
+    mutate(raw)
+    (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    return tmp_path
+
+
+def test_unknown_top_level_key(tmp_path):
+    d = _write(tmp_path, "figure2", lambda r: r.update(colour="red"))
+    with pytest.raises(ConfigError, match=r"figure2\.yaml.*unknown key\(s\) \['colour'\].*valid keys:.*variants"):
+        E.load("figure2", d)
+
+
+def test_unknown_profile_key(tmp_path):
+    d = _write(tmp_path, "figure2", lambda r: r["profiles"]["quick"].update(stepz=5))
+    with pytest.raises(ConfigError, match=r"figure2\.yaml: profiles\.quick.*\['stepz'\].*valid keys:.*eval_every"):
+        E.load("figure2", d)
+
+
+def test_unknown_variant_key(tmp_path):
+    d = _write(tmp_path, "figure2", lambda r: r["variants"][0].update(widht=3))
+    with pytest.raises(ConfigError, match=r"variants\[0\].*\['widht'\].*valid keys: label, algo"):
+        E.load("figure2", d)
+
+
+def test_unknown_and_missing_profile(tmp_path, arts):
+    with pytest.raises(ConfigError, match="unknown profile 'fast'.*valid profiles: paper, quick, smoke"):
+        arts["figure2"].profile("fast")
+    with pytest.raises(ConfigError, match="unknown profile 'fast'"):
+        arts["table3"].trials("fast")
+    d = _write(tmp_path, "figure2", lambda r: r["profiles"].pop("smoke"))
+    with pytest.raises(ConfigError, match=r"missing key\(s\) \['smoke'\]"):
+        E.load("figure2", d)
+
+
+@pytest.mark.parametrize("field,value,pattern", [
+    ("steps", -5, "must be >= 1"),
+    ("steps", 1.5, "expected an integer"),
+    ("steps", "10k", "expected an integer"),
+    ("eval_every", 0, "must be >= 1"),
+    ("seeds", [0, 0], "duplicate seeds"),
+    ("seeds", [-1], "must be >= 0"),
+    ("seeds", [], "non-empty list"),
+    ("width", True, "expected an integer"),
+    ("score_steps", [7000], "not a multiple of eval_every"),
+    ("start_steps", 10**9, "no learning steps"),
+])
+def test_bad_budgets(tmp_path, field, value, pattern):
+    d = _write(tmp_path, "figure2", lambda r: r["profiles"]["quick"].update({field: value}))
+    with pytest.raises(ConfigError, match=pattern):
+        E.load("figure2", d)
+
+
+def test_bad_values(tmp_path):
+    d = _write(tmp_path, "figure2", lambda r: r["hyperparameters"][0]["values"].update(lr_q="3e-4"))
+    with pytest.raises(ConfigError, match="3.0e-4"):
+        E.load("figure2", d)
+    d = _write(tmp_path, "figure2", lambda r: r.update(baseline="MLP-3"))
+    with pytest.raises(ConfigError, match="baseline 'MLP-3' is not a variant label"):
+        E.load("figure2", d)
+    d = _write(tmp_path, "figure2", lambda r: r["variants"][0].update(obs="rgb"))
+    with pytest.raises(ConfigError, match="unknown obs 'rgb'; valid choices: states, pixels"):
+        E.load("figure2", d)
+    with pytest.raises(ConfigError, match="unknown artifact 'figure9'; valid artifacts: figure2"):
+        E.load("figure9", d)
+
+
+def test_unknown_hyperparameter_is_reported(tmp_path):
+    d = _write(tmp_path, "figure2", lambda r: r["hyperparameters"][0]["values"].update(learning_rate=0.1))
+    miss = E.load("figure2", d).missing("smoke")
+    assert miss and "learning_rate" in miss[0]

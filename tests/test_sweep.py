@@ -1,0 +1,160 @@
+"""`d2rl-sweep reproduce`: dry runs, refusals, skip of finished runs, and one smoke sweep through Ray."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from d2rl import experiments as E
+from d2rl import sweep
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _parse(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="d2rl-sweep reproduce")
+    sweep.add_arguments(p)
+    return p.parse_args(argv)
+
+
+def _run(argv: list[str], tmp_path: Path) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    args = _parse([*argv, "--results-dir", str(tmp_path / "results")])
+    rc = sweep.reproduce(args, out=out, err=err)
+    return rc, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(autouse=True)
+def _no_env_uri(monkeypatch):
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+
+
+def test_dry_run_prints_and_writes_nothing(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc, out, _ = _run(["--table", "1", "--profile", "paper", "--dry-run"], tmp_path)
+    assert "36 cells, 180 runs (5 seeds each)" in out
+    assert "90,000,000 env steps" in out and "CPU-hours" in out
+    assert rc == (2 if E.load("table1").missing("paper") else 0)
+    rc, out, _ = _run(["--figure", "2", "--profile", "paper", "--dry-run"], tmp_path)
+    assert rc == 0
+    assert "1 env(s) x 5 variant(s) -> 5 cells, 25 runs (5 seeds each)" in out
+    assert "to run: 5 trials, 25 runs" in out and "MLP-8" in out and "dry run: nothing launched" in out
+    assert list(tmp_path.iterdir()) == []  # no results/, no mlflow.db, no mlruns/
+
+
+def test_dry_run_seeds_and_no_pack(tmp_path):
+    rc, out, _ = _run(["--figure", "2", "--profile", "paper", "--seeds", "0-1", "--no-pack", "--dry-run"], tmp_path)
+    assert rc == 0 and "to run: 10 trials, 10 runs" in out
+    rc, out, _ = _run(["--table", "3", "--profile", "smoke", "--dry-run"], tmp_path)
+    assert rc == 0 and "reuses figure4" in out and "to run: 8 trials, 8 runs" in out
+
+
+def test_all_dry_run_lists_refused(tmp_path):
+    rc, out, _ = _run(["--all", "--profile", "smoke", "--dry-run"], tmp_path)
+    assert rc == 0
+    assert "refused (cannot run yet): " in out and "figure5" in out.split("refused (cannot run yet): ")[-1]
+    assert "shared with an artifact above" in out  # table3's runs are figure4's
+    assert not (tmp_path / "results").exists()
+
+
+@pytest.mark.parametrize("argv,pattern", [
+    (["--table", "4"], "unknown --table '4'; valid choices: 1, 2, 3"),
+    (["--figure", "6c"], "unknown --figure '6c'; valid choices: 2, 3, 4, 5, 6a, 6b, 7"),
+    (["--table", "1", "--profile", "huge"], "unknown --profile 'huge'; valid profiles: paper, quick, smoke"),
+    (["--figure", "2", "--seeds", "1,1"], "duplicate seeds"),
+    (["--figure", "2", "--seeds", "x"], "malformed seeds"),
+    (["--figure", "2", "--max-concurrent", "0"], "--max-concurrent must be an integer >= 1"),
+    (["--figure", "2", "--tracking-uri", "ftp://x"], "unsupported --tracking-uri 'ftp://x'"),
+])
+def test_bad_input_exit_2(tmp_path, argv, pattern):
+    rc, out, err = _run([*argv, "--dry-run"], tmp_path)
+    assert rc == 2 and pattern in err
+    rc, out, err = _run(argv, tmp_path)
+    assert rc == 2 and pattern in err
+    assert not (tmp_path / "results").exists()
+
+
+@pytest.mark.parametrize("argv", [[], ["--table", "1", "--figure", "2"], ["--figure", "2", "--max-concurrent", "x"]])
+def test_bad_arguments_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        _parse(argv)
+    assert e.value.code == 2
+
+
+def test_refuses_unbuilt_before_launch(tmp_path):
+    rc, out, err = _run(["--figure", "5", "--profile", "smoke"], tmp_path)
+    assert rc == 2 and "figure5 cannot run yet" in err
+    for piece in ("'fetch'", "'ddpg_her'", "'hiro'", "'robosuite'"):
+        assert piece in err
+    assert not (tmp_path / "results" / "ray").exists()
+
+
+def test_skips_finished_and_packs_the_rest(tmp_path):
+    """Runs FINISHED in MLflow are not planned again; a partly finished cell runs only its other seeds."""
+    from mlflow.tracking import MlflowClient
+
+    uri = f"sqlite:///{tmp_path / 'results' / 'mlflow.db'}"
+    (tmp_path / "results").mkdir()
+    client = MlflowClient(uri)
+    exp = client.create_experiment("d2rl")
+    f2 = E.load("figure2")
+    by_label = {t.variant.label: t for t in f2.trials("paper")}
+    done = [(by_label["MLP-2"], s) for s in range(5)] + [(by_label["MLP-1"], 0), (by_label["MLP-1"], 1)]
+    for t, s in done:
+        run = client.create_run(exp, tags={"config_hash": t.cfg.member_hash(s)})
+        client.set_terminated(run.info.run_id, "FINISHED")
+    failed = client.create_run(exp, tags={"config_hash": by_label["MLP-4"].cfg.member_hash(0)})
+    client.set_terminated(failed.info.run_id, "FAILED")
+    args = _parse(["--figure", "2", "--profile", "paper", "--dry-run", "--results-dir", str(tmp_path / "results")])
+    plan = sweep.make_plan(args)
+    units = {u.trial.variant.label: u.cfg.seeds for u in plan.units}
+    assert "MLP-2" not in units and units["MLP-1"] == (2, 3, 4) and units["MLP-4"] == (0, 1, 2, 3, 4)
+    assert plan.items[0].finished == 7
+    reasons = sweep.failed_runs(plan, {by_label["MLP-4"].cfg.member_hash(0), by_label["MLP-2"].cfg.member_hash(0)})
+    assert [r[1] for r in reasons] == [failed.info.run_id]
+
+
+def test_live_view_text():
+    f4 = E.load("figure4")
+    units = [sweep.Unit(t, t.cfg, sweep.estimate(t.cfg)) for t in f4.trials("smoke")]
+    view = sweep.LiveView(units, 1, out=io.StringIO())
+    view.started[0] = view.t0
+    view.done[0] = view.t0 + 2.0
+    view.started[1] = view.t0 + 2.0
+    text = view.text()
+    assert text.startswith("trials: 1/8 done, 1 running, 6 pending") and "ETA" in text
+
+
+@pytest.mark.slow
+def test_smoke_table_end_to_end_then_skip(tmp_path):
+    """Table 3 (Figure 4's TD3 runs) at the smoke profile through Ray; a second call creates nothing."""
+    from mlflow.tracking import MlflowClient
+
+    results = tmp_path / "results"
+    env = {**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+    env.pop("MLFLOW_TRACKING_URI", None)
+    cmd = [sys.executable, "-m", "d2rl.sweep", "--table", "3", "--profile", "smoke", "--results-dir", str(results)]
+    first = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    assert "finished: 8/8 runs" in first.stdout and "trials: 8/8 done" in first.stdout
+
+    client = MlflowClient(f"sqlite:///{results / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("d2rl")
+    runs = client.search_runs([exp.experiment_id])
+    hashes = E.load("table3").member_hashes("smoke")
+    assert {r.data.tags["config_hash"] for r in runs} == set(hashes)
+    assert all(r.info.status == "FINISHED" for r in runs)
+    assert {(r.data.tags["artifact"], r.data.tags["profile"]) for r in runs} == {("figure4", "smoke")}
+    ids = sorted(r.info.run_id for r in runs)
+
+    second = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert "nothing to run" in second.stdout and "MLflow: 8 finished" in second.stdout
+    assert sorted(r.info.run_id for r in client.search_runs([exp.experiment_id])) == ids
+    assert not (tmp_path / "mlruns").exists()  # artifacts go beside the store, not into the cwd
