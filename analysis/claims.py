@@ -124,22 +124,30 @@ class Context:
         return self.artifact.profile(self.profile)
 
     @property
-    def final(self) -> int:
-        return stats.final_step(self.prof)
+    def final(self) -> int | None:
+        """The final step: one number when every env has the same budget, else None (per env)."""
+        steps = set(stats.final_steps(self.artifact, self.prof).values())
+        return steps.pop() if len(steps) == 1 else None
 
     @property
     def steps(self) -> list[int]:
         return sorted(score_step_of(self.prof))
 
-    def scores(self, step: int, metric: str | None = None) -> pd.DataFrame:
-        key = (step, metric)
+    def scores(self, step: int | None, metric: str | None = None) -> pd.DataFrame:
+        key = ("scores", step, metric or self.artifact.metric)
         if key not in self._cache:
-            self._cache[key] = stats.artifact_scores(self.sel, self.artifact, self.profile, step, metric)
+            self._cache[key] = stats.artifact_scores(self.sel, self.artifact, self.profile, step, key[2])
         return self._cache[key]
 
-    def poi(self, x: str, y: str, step: int, metric: str | None = None) -> Comparison:
+    def poi(self, x: str, y: str, step: int | None, metric: str | None = None) -> Comparison:
+        """P(x > y); cached, as claims and the evidence section ask for the same pairs."""
         m = metric or self.artifact.metric
-        return stats.poi(self.scores(step, metric), x, y, m, step, reps=self.reps)
+        a, b = sorted((x, y))
+        key = ("poi", a, b, step, m)
+        if key not in self._cache:
+            self._cache[key] = stats.poi(self.scores(step, m), a, b, m, step, reps=self.reps)
+        c = self._cache[key]
+        return c if (a, b) == (x, y) else stats.flip(c)
 
 
 def _sub(c: Comparison, prefix: str = "") -> SubTest:
@@ -268,6 +276,7 @@ class ArtifactEvidence:
     metric: str
     iqm: list[tuple[str, stats.Interval | None, int, list[str]]]
     means: pd.DataFrame
+    comparisons: list[Comparison]
 
 
 def _usable(artifact: Any, profile: str) -> str | None:
@@ -282,11 +291,13 @@ def _usable(artifact: Any, profile: str) -> str | None:
 def evidence(ctx: Context, df: pd.DataFrame) -> ArtifactEvidence:
     a = ctx.artifact
     metric = "srank/q_features" if str(a.metric).startswith("srank") else a.metric
-    sc = ctx.scores(ctx.final, metric if metric != a.metric else None)
+    sc = ctx.scores(ctx.final, metric)
     iq = [(v.label, *stats.iqm(sc, v.label, reps=ctx.reps)) for v in a.variants]
     miss = missing(df, a, ctx.profile)
+    declared = getattr(a, "comparisons", None) or [(a.baseline, a.treatment)]
+    comps = [ctx.poi(t, b, ctx.final, metric) for b, t in declared]
     return ArtifactEvidence(a.name, a.title, budget(ctx.sel, metric).text(), len(miss),
-                            len(a.member_hashes(ctx.profile)), ctx.final, metric, iq, stats.env_means(sc))
+                            len(a.member_hashes(ctx.profile)), ctx.final, metric, iq, stats.env_means(sc), comps)
 
 
 def evaluate(df: pd.DataFrame, artifacts: dict[str, Any], profile: str, reps: int = stats.REPS,
@@ -378,12 +389,15 @@ def render(results: list[ClaimResult], ev: dict[str, ArtifactEvidence], profile:
         out.append("")
     out += ["## Evidence per artifact", ""]
     for e in ev.values():
-        step = f"step {e.step:,}" if e.step else "final step"
+        step = stats.step_text(e.step)
         out += [f"### {e.name}: {e.title}", "", f"Budget used: {e.budget}.", "",
                 f"IQM of normalised `{e.metric}` at {step} (95% CI):"]
         for label, iv, n, envs in e.iqm:
             txt = iv.text() if iv else "no scores"
             out.append(f"- {label}: {txt}" + (f" ({n} seeds × {len(envs)} envs)" if iv else ""))
+        if e.comparisons:
+            out += ["", "Declared comparisons (P(treatment > baseline), 95% CI):"]
+            out += [f"- {c.text()}" for c in e.comparisons]
         means = _means_md(e)
         if means:
             out += ["", f"Per-environment mean ± SD (sample) of raw `{e.metric}` at {step}:", ""] + means

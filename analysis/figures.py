@@ -36,13 +36,21 @@ def curves(sel: pd.DataFrame, metric: str = "eval/return") -> pd.DataFrame:
     return pd.DataFrame(out, columns=cols)
 
 
+def figure_panels(artifact: Any) -> list[tuple[str, str, list[str]]]:
+    """(title, env, variant labels) per panel: the declared ``panels`` if any, else one per env."""
+    declared = getattr(artifact, "panels", None) or []
+    if declared:
+        return [(p["title"], p["env"], list(p["variants"])) for p in declared]
+    return [(env_label(e), e, [v.label for v in artifact.variants]) for e in artifact.envs]
+
+
 def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | None = None) -> list[Path]:
     """Write ``<out_dir>/<artifact.name>.png`` and ``.pdf``; returns the paths."""
     metric = metric or artifact.metric
     data = curves(sel, metric)
-    envs = list(artifact.envs)
-    ncols = min(len(envs), 3) or 1
-    nrows = max(1, math.ceil(len(envs) / ncols))
+    panels = figure_panels(artifact)
+    ncols = min(len(panels), 3) or 1
+    nrows = max(1, math.ceil(len(panels) / ncols))
     b = budget(sel, metric)
     caption_lines = textwrap.wrap(artifact.title, width=60 * ncols)
     caption_lines += textwrap.wrap(f"used: {b.text()}; mean ± SD (sample) over seeds, shaded; curves on the "
@@ -53,33 +61,34 @@ def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | N
                              layout="constrained")
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     notes: list[str] = []
-    for i, env in enumerate(envs):
+    color_of = {v.label: colors[j % len(colors)] for j, v in enumerate(artifact.variants)}
+    for i, (title, env, labels) in enumerate(panels):
         ax = axes[i // ncols][i % ncols]
-        d_env = data[data["env"] == env]
-        for j, v in enumerate(artifact.variants):
-            d = d_env[d_env["variant"] == v.label].sort_values("step")
+        d_env = data[(data["env"] == env) & data["variant"].isin(labels)]
+        for label in labels:
+            d = d_env[d_env["variant"] == label].sort_values("step")
             if d.empty:
                 continue
-            c = colors[j % len(colors)]
+            c = color_of[label]
             n = int(d["n"].iloc[0])
-            ax.plot(d["step"], d["mean"], color=c, label=f"{v.label} (n={n})", lw=1.6,
+            ax.plot(d["step"], d["mean"], color=c, label=f"{label} (n={n})", lw=1.6,
                     marker="o" if len(d) < 15 else None, ms=3)
             ax.fill_between(d["step"], d["mean"] - d["sd"], d["mean"] + d["sd"], color=c, alpha=0.2, lw=0)
             if len(d) == 1:  # a band of one point is invisible: draw the SD as an error bar
                 ax.errorbar(d["step"], d["mean"], yerr=d["sd"], color=c, capsize=3, lw=1)
             if int(d["dropped"].iloc[0]):
-                notes.append(f"{env_label(env)}/{v.label}: {int(d['dropped'].iloc[0])} evaluation step(s) "
+                notes.append(f"{env_label(env)}/{label}: {int(d['dropped'].iloc[0])} evaluation step(s) "
                              "not shared by all seeds left out")
         if d_env.empty:
             ax.text(0.5, 0.5, "no finished runs", ha="center", va="center", transform=ax.transAxes,
                     color="gray")
-        ax.set_title(env_label(env))
+        ax.set_title(title, fontsize=10)
         ax.set_xlabel("environment steps")
         ax.set_ylabel(metric)
         ax.grid(alpha=0.3)
         if not d_env.empty:
             ax.legend(fontsize=7, loc="best")
-    for k in range(len(envs), nrows * ncols):
+    for k in range(len(panels), nrows * ncols):
         axes[k // ncols][k % ncols].axis("off")
     if notes:
         caption_lines += textwrap.wrap("; ".join(notes), width=60 * ncols)

@@ -8,6 +8,7 @@ rank based per environment, so the normalisation does not change it.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -17,7 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis.select import score_step_of, scores_at
+from analysis.select import scores_at
 
 REPS = 2000
 """Bootstrap replications (rliable's default is 50 000; 2 000 keeps a full report fast)."""
@@ -49,7 +50,8 @@ class Comparison:
     x: str
     y: str
     metric: str
-    step: int
+    step: int | None
+    """None: each environment's final step."""
     envs: tuple[str, ...]
     n_x: int
     n_y: int
@@ -61,12 +63,16 @@ class Comparison:
         return poi_verdict(self.poi, min(self.n_x, self.n_y))
 
     def text(self) -> str:
-        head = f"P({self.x} > {self.y}) on `{self.metric}` at step {self.step:,}"
+        head = f"P({self.x} > {self.y}) on `{self.metric}` at {step_text(self.step)}"
         if self.poi is None:
             return f"{head}: {self.note or 'no data'} → {self.verdict}"
         extra = f"; {self.note}" if self.note else ""
         return (f"{head} over {len(self.envs)} env(s), {self.n_x} vs {self.n_y} seeds per env: "
                 f"{self.poi.text()}{extra} → {self.verdict}")
+
+
+def step_text(step: int | None) -> str:
+    return "the final step" if step is None else f"step {step:,}"
 
 
 def poi_verdict(poi: Interval | None, n_min: int) -> str:
@@ -95,15 +101,24 @@ def _seeded(seed: int) -> Iterator[None]:
         np.random.set_state(state)
 
 
-def final_step(profile: Any) -> int:
-    return max(score_step_of(profile))
+def final_steps(artifact: Any, profile: Any) -> dict[str, int]:
+    """Each env's last step: its own budget (``Profile.steps_for``), else the profile's steps."""
+    steps_for = getattr(profile, "steps_for", None)
+    return {e: int(steps_for(e)) if steps_for else int(profile.steps) for e in artifact.envs}
 
 
-def artifact_scores(sel: pd.DataFrame, artifact: Any, profile: str, step: int,
+def artifact_scores(sel: pd.DataFrame, artifact: Any, profile: str, step: int | None,
                     metric: str | None = None) -> pd.DataFrame:
-    """One score per run at ``step`` with a ``norm`` column (min–max per env over the artifact's runs)."""
+    """One score per run at ``step`` (None: each env's final step), with a ``norm`` column
+    (min–max per env over the artifact's runs)."""
     prof = artifact.profile(profile)
-    sc = scores_at(sel, metric or artifact.metric, step, getattr(prof, "eval_every", None))
+    tol = getattr(prof, "eval_every", None)
+    metric = metric or artifact.metric
+    if step is not None:
+        return normalize(scores_at(sel, metric, step, tol))
+    parts = [scores_at(sel[sel["env"] == e], metric, s, tol) for e, s in final_steps(artifact, prof).items()]
+    parts = [p for p in parts if not p.empty]
+    sc = pd.concat(parts, ignore_index=True) if parts else scores_at(sel.iloc[0:0], metric, 0, tol)
     return normalize(sc)
 
 
@@ -144,7 +159,7 @@ def iqm(scores: pd.DataFrame, variant: str, reps: int = REPS) -> tuple[Interval 
     return Interval(float(point[variant][0]), float(ci[variant][0][0]), float(ci[variant][1][0])), m.shape[0], envs
 
 
-def poi(scores: pd.DataFrame, x: str, y: str, metric: str, step: int, reps: int = REPS,
+def poi(scores: pd.DataFrame, x: str, y: str, metric: str, step: int | None, reps: int = REPS,
         col: str = "norm") -> Comparison:
     """Probability that ``x`` beats ``y`` (rliable), over the envs where both have scores."""
     from rliable import library as rly
@@ -166,6 +181,13 @@ def poi(scores: pd.DataFrame, x: str, y: str, metric: str, step: int, reps: int 
     n = min(mx.shape[0], my.shape[0])
     note = f"fewer than {MIN_SEEDS} seeds: no verdict" if n < MIN_SEEDS else None
     return Comparison(x, y, metric, step, tuple(envs), mx.shape[0], my.shape[0], interval, note)
+
+
+def flip(c: Comparison) -> Comparison:
+    """P(y > x) from P(x > y): rliable's POI counts ties as half, so P(y > x) = 1 − P(x > y) on the
+    same data, and the bootstrap interval flips with it."""
+    iv = None if c.poi is None else Interval(1 - c.poi.point, 1 - c.poi.hi, 1 - c.poi.lo)
+    return dataclasses.replace(c, x=c.y, y=c.x, n_x=c.n_y, n_y=c.n_x, poi=iv)
 
 
 def separation_verdict(a: Interval | None, b: Interval | None) -> str:

@@ -38,7 +38,8 @@ class Cell:
     note: str | None = None
     bold: bool = False
     decimals: int | None = None
-    raw: str | None = None  # preformatted text (paper values)
+    raw: str | None = None  # preformatted mean (paper values)
+    raw_sd: str | None = None
 
     def mean_text(self) -> str:
         return fmt(self.mean, self.decimals) if self.mean is not None else DASH
@@ -243,15 +244,18 @@ def paper_lookup(values: Any, path: list[list[Any]]) -> Any:
 
 
 def paper_cell(val: Any) -> Cell:
+    """A printed value: a number, ``{mean, sd, bold}``, ``(mean, sd)`` or text."""
     if val is None:
         return Cell(note="not printed in the paper")
+    bold = False
     if isinstance(val, dict):
+        bold = bool(val.get("bold", False))
         val = (val.get("mean"), val.get("sd"))
     if isinstance(val, (list, tuple)):
         m, s = (list(val) + [None])[:2]
-        return Cell(raw=f"{m:g} ± {s:g}" if s is not None else f"{m:g}")
+        return Cell(raw=f"{m:g}", raw_sd=None if s is None else f"{s:g}", bold=bold)
     if isinstance(val, (int, float)):
-        return Cell(raw=f"{val:g}")
+        return Cell(raw=f"{val:g}", bold=bold)
     return Cell(raw=str(val))
 
 
@@ -281,14 +285,12 @@ class _Notes:
         return self.marks[note]
 
 
-def _cell_md(c: Cell, notes: _Notes, bold_ok: bool = True) -> str:
-    if c.raw is not None:
-        return c.raw
-    if c.mean is None:
+def _cell_md(c: Cell, notes: _Notes) -> str:
+    if c.mean is None and c.raw is None:
         return f"{DASH} ({notes.mark(c.note or NO_RUN)})"
-    m = c.mean_text()
-    m = f"**{m}**" if c.bold and bold_ok else m
-    sd = c.sd_text()
+    m = c.raw if c.raw is not None else c.mean_text()
+    m = f"**{m}**" if c.bold else m
+    sd = c.raw_sd if c.raw is not None else c.sd_text()
     return m if sd is None else (f"{m} {sd}" if sd.startswith("(") else f"{m} ± {sd}")
 
 
@@ -312,7 +314,8 @@ def render_markdown(table: Table) -> str:
     if notes.marks:
         out += [f"({m}) {n}" + "  " for n, m in notes.marks.items()] + [""]
     if table.paper_blocks:
-        out += ["## Paper (Sinha et al. 2020): the paper's printed values, not our runs", ""]
+        out += ["## Paper (Sinha et al. 2020): the paper's printed values, not our runs", "",
+                "Bold as printed in the paper.", ""]
         pnotes = _Notes()
         for b in table.paper_blocks:
             out += _md_block(table, b, pnotes) + [""]
@@ -332,13 +335,11 @@ def tex(s: str) -> str:
 
 
 def _cell_tex(c: Cell, notes: _Notes) -> str:
-    if c.raw is not None:
-        return tex(c.raw)
-    if c.mean is None:
+    if c.mean is None and c.raw is None:
         return rf"---\textsuperscript{{{notes.mark(c.note or NO_RUN)}}}"
-    m = c.mean_text()
+    m = tex(c.raw) if c.raw is not None else c.mean_text()
     m = rf"\textbf{{{m}}}" if c.bold else m
-    sd = c.sd_text()
+    sd = c.raw_sd if c.raw is not None else c.sd_text()
     if sd is None:
         return m
     return f"{m} {tex(sd)}" if sd.startswith("(") else rf"{m} $\pm$ {sd}"

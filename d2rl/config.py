@@ -184,7 +184,9 @@ def parse_seeds(text: str) -> tuple[int, ...]:
             else:
                 seeds.append(int(part))
     except ValueError:
-        raise ConfigError(f"malformed seeds {text!r}; expected comma-separated integers such as 0,1,2 or a range 0-4") from None
+        raise ConfigError(
+            f"malformed seeds {text!r}; expected comma-separated integers such as 0,1,2 or a range 0-4"
+        ) from None
     if any(s < 0 for s in seeds):
         raise ConfigError(f"seeds must be non-negative integers, got {text!r}")
     if len(set(seeds)) != len(seeds):

@@ -14,6 +14,23 @@ trials: one `Trial` per grid point (env × variant), all seeds packed into `cfg.
 
 Artifacts that reuse another one's runs (Table 3 uses Figure 4's TD3 runs) declare
 `reuses: <artifact>` and no profiles: their trials and hashes are the reused artifact's.
+
+File format (top-level keys; * = required):
+  name*, kind* (figure|table), title*, claims* (paper-matrix claim numbers), metric* (e.g. eval/return),
+  metrics (all metrics the artifact reads; default [metric]),
+  envs* (specs `<family>:<id>`), variants* (list of {label, algo, obs, policy_arch, policy_depth,
+  q_arch, q_depth}, all required), baseline*, treatment* (variant labels),
+  comparisons ([[baseline, treatment], ...]; default the one pair),
+  panels ([{title, env, variants: [labels]}]; when given, only these env x variant pairs run),
+  hyperparameters ([{algo, source, values: {name: value}, envs: [specs], note}]: general groups of one
+  algorithm may not set a name twice; a group with `envs` overrides the general ones on those envs),
+  paper_values ({block: {env: {variant: {mean, sd, bold} | number}}}, block = score step or network;
+  needs paper_source), paper_source, reuses, notes (list of strings: every choice the paper leaves open),
+  profiles* (paper, quick, smoke; unless reuses) with keys steps*, seeds*, width | policy_width +
+  q_width, eval_every*, eval_episodes*, start_steps (null: the algorithm's value), score_steps
+  (multiples of eval_every; default [steps]), hp ({name: value} for every algorithm, {algo: {...}} for
+  one; the most specific wins), env_steps ({env: steps}), note.
+A run's `cfg.hp` = general groups → env groups → profile start_steps → profile hp → profile hp.<algo>.
 """
 
 from __future__ import annotations
@@ -96,11 +113,13 @@ class Profile:
         return int(self.env_steps.get(env, self.steps))
 
     def hp_for(self, algo: str) -> dict[str, Any]:
-        flat = {k: v for k, v in self.hp.items() if not isinstance(v, dict)}
-        flat.update(self.hp.get(algo, {}) if isinstance(self.hp.get(algo), dict) else {})
-        if self.start_steps is not None:
-            flat["start_steps"] = self.start_steps
-        return flat
+        """This profile's overrides for `algo`: start_steps, then flat hp, then `hp.<algo>` (most specific wins)."""
+        out: dict[str, Any] = {} if self.start_steps is None else {"start_steps": self.start_steps}
+        out.update({k: v for k, v in self.hp.items() if not isinstance(v, dict)})
+        per_algo = self.hp.get(algo)
+        if isinstance(per_algo, dict):
+            out.update(per_algo)
+        return out
 
 
 @dataclass(frozen=True)

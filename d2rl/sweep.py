@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -43,9 +44,13 @@ UPDATE_OVERHEAD_MS = 2.6
 UPDATE_MS_PER_PARAM = 6.3e-5
 """Per trunk parameter, per member, per 256 samples."""
 ALGO_FACTOR = {"sac": 1.0, "td3": 0.75, "ddpg": 0.6, "curl": 1.0, "ddpg_her": 0.6, "hiro": 1.5}
-PIXEL_UPDATE_MS_PER_SAMPLE = 1.5
-"""CURL's conv encoder (4 x 32 filters on 84x84, online + target + key passes), per sample: an
-estimate from FLOPs (about 40 MMAC per image per pass) at this machine's ~20 GFLOP/s per core."""
+PIXEL_UPDATE_MS_PER_SAMPLE = 13.0
+"""CURL's conv encoder on 84x84 crops (critic, actor, key encoder, contrastive loss), per sample per
+member: measured 13-22 ms (K=1 batch 16: 218 ms; K=2 batch 32: 830 ms; K=1 batch 128 width 1024: 2.8 s)."""
+TRAIN_COUNTS_AGENT_STEPS = True
+"""d2rl.train (2026-12-13) advances `step` once per env.step() call, i.e. per agent decision, so with
+action repeat R a pixel run makes R x cfg.steps simulator steps, although RunConfig documents steps as
+environment steps after action repeat. The estimate follows what train does; flip this when it changes."""
 STEP_MS = 1.0
 """Per member per environment step: policy forward, replay insert and sampling, loop bookkeeping."""
 ENV_MS = {"gym": 0.15, "dmc": 0.1, "rwrl": 0.15, "fetch": 1.0, "antmaze": 0.4, "manip": 0.8, "robosuite": 2.0}
@@ -105,12 +110,13 @@ def estimate(cfg: RunConfig) -> dict[str, float]:
     repeat = action_repeat(cfg)
     params = (_trunk_params(cfg.policy_arch, cfg.policy_depth, cfg.policy_width, obs, 2 * act)
               + n_q * _trunk_params(cfg.q_arch, cfg.q_depth, cfg.q_width, obs + act, 1))
-    updates = max(0, cfg.steps - start) / repeat * per_step  # per member
+    div = 1 if TRAIN_COUNTS_AGENT_STEPS else repeat
+    updates = max(0, cfg.steps - start) / div * per_step  # per member
     upd_ms = ALGO_FACTOR.get(cfg.algo, 1.0) * (
         UPDATE_OVERHEAD_MS / K + UPDATE_MS_PER_PARAM * params * batch / 256
         + (PIXEL_UPDATE_MS_PER_SAMPLE * batch if cfg.obs == "pixels" else 0.0))
     env_ms = ENV_MS.get(family, 1.0) * repeat + (RENDER_MS if cfg.obs == "pixels" else 0.0)
-    agent_steps = cfg.steps / repeat
+    agent_steps = cfg.steps / div
     evals = cfg.steps // cfg.eval_every
     eval_steps = evals * cfg.eval_episodes * EPISODE_STEPS.get(family, 1000) / repeat
     ms = updates * upd_ms + (agent_steps + eval_steps) * (STEP_MS + env_ms)
@@ -483,7 +489,7 @@ def launch(plan: Plan, args: argparse.Namespace, out=sys.stdout) -> list[str]:
     ckpt_root = plan.results / "checkpoints"
     storage.mkdir(parents=True, exist_ok=True)
     ckpt_root.mkdir(parents=True, exist_ok=True)
-    started_here = False
+    started_here, temp = False, None
     if not ray.is_initialized():
         common = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING,
                       configure_logging=True, runtime_env={"env_vars": _worker_env(1)})
@@ -526,6 +532,11 @@ def launch(plan: Plan, args: argparse.Namespace, out=sys.stdout) -> list[str]:
     finally:
         if started_here:
             ray.shutdown()
+        if temp is not None:  # Ray's session files of a local instance; trial logs stay under <results>/ray
+            if errors:
+                print(f"Ray session files kept for inspection: {temp}", file=out)
+            else:
+                shutil.rmtree(temp, ignore_errors=True)
     return errors
 
 

@@ -34,11 +34,15 @@ hyperparameters:
     source: "not in the paper: Haarnoja et al. 2018 (tau 0.005, target entropy -|A|, replay 1e6); random start 1000 steps as in SAC-AE (Yarats et al. 2019, cited by the paper for the DM Control width)"
     values: {tau: 0.005, target_entropy_scale: 1.0, buffer_size: 1000000, start_steps: 1000, updates_per_step: 1}
   - algo: curl
-    source: "paper, appendix table 'Hyperparameters used for DMControl CURL experiments'"
+    source: "paper, appendix table 'Hyperparameters used for DMControl CURL experiments' (frame stack 3 and the 100x100 render are the env family's defaults)"
     values: {batch_size: 128, lr_policy: 3.0e-4, lr_q: 3.0e-4, lr_encoder: 3.0e-4, lr_alpha: 1.0e-4,
-             alpha_beta1: 0.5, gamma: 0.99, tau: 0.01, encoder_tau: 0.05, target_update_every: 2,
-             init_alpha: 0.1, buffer_size: 100000, start_steps: 1000, latent_dim: 50, num_filters: 32,
-             num_conv_layers: 4, frame_stack: 3, image_size: 84}
+             beta1: 0.9, beta1_alpha: 0.5, gamma: 0.99, tau: 0.01, encoder_tau: 0.05, target_update_every: 2,
+             init_alpha: 0.1, buffer_size: 100000, start_steps: 1000, latent_dim: 50, conv_filters: 32,
+             conv_layers: 4, image_size: 84}
+  - algo: curl
+    source: "not in the paper's table: defaults of CURL's code MishaLaskin/curl (curl_sac.py, train.py)"
+    values: {actor_update_every: 2, target_entropy_scale: 1.0, log_std_min: -10.0, log_std_max: 2.0,
+             update_during_start: false, updates_per_step: 1, encoder_tanh: false, encoder_double_step: true}
   - algo: curl
     envs: [dmc:cheetah-run]
     source: "paper, appendix CURL table: batch size 512 for cheetah, 128 for the rest"
@@ -81,26 +85,30 @@ profiles:
     start_steps: null         # the algorithms' values above (SAC 1000, CURL 1000)
     score_steps: [100000, 500000]
   quick:
-    note: "72 members; SAC ~36 x 3.5k updates, CURL ~36 x ~500 pixel updates at batch 32 (the conv encoder dominates); scores are not comparable to the paper's"
-    steps: 4000
+    note: >-
+      Pipeline check at reduced scale, not a reproduction: 72 members; SAC ~1.2k updates each; CURL's
+      conv encoder costs ~13 ms per sample per update on these CPUs, so CURL gets only the last 100
+      steps of learning (start_steps 1500) at batch 16. About 30 min at --max-concurrent 1.
+    steps: 1600
     seeds: [0, 1]
     width: 64
-    eval_every: 2000
-    eval_episodes: 2
-    start_steps: 500
-    score_steps: [2000, 4000]
+    eval_every: 800
+    eval_episodes: 1          # a pixel evaluation episode is 250-500 renders: the largest cost after CURL's updates
+    start_steps: 400
+    score_steps: [800, 1600]
     hp:
-      curl: {batch_size: 32}
+      curl: {batch_size: 16, start_steps: 1500}
   smoke:
-    steps: 600
+    note: "plumbing only (about 2-3 min: 36 trials, pixel evaluation renders dominate): one evaluation at the end; CURL makes 20 updates at batch 8"
+    steps: 300
     seeds: [0]
     width: 32
     eval_every: 300
     eval_episodes: 1
     start_steps: 200
-    score_steps: [300, 600]
+    score_steps: [300]
     hp:
-      curl: {batch_size: 16}
+      curl: {batch_size: 8, start_steps: 280}
 notes:
   - "Pixels: 100x100 renders cropped to 84x84, frame stack 3, action repeat per the paper's CURL table (2 finger-spin, walker-walk; 8 cartpole-swingup; 4 otherwise): the env family default, so action_repeat stays 0 here."
   - "Steps count environment steps (after action repeat), as the paper's '100K step score' does."

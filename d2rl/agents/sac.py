@@ -50,6 +50,8 @@ class SACParams(HParams):
     """Uniform-random actions before the policy acts (pranz24: 10000)."""
     updates_per_step: int = 1
     """Gradient updates per environment step (pranz24: 1)."""
+    update_during_start: bool = True
+    """Update during the random start steps once the replay holds a batch (pranz24 does)."""
 
 
 class SAC:

@@ -45,6 +45,8 @@ class TD3Params(HParams):
     """Uniform-random steps before the policy acts (sfujim/TD3 main.py: 25e3)."""
     updates_per_step: int = 1
     """Gradient updates per environment step."""
+    update_during_start: bool = False
+    """sfujim/TD3 main.py trains only from start_timesteps on."""
 
 
 @dataclass(frozen=True)
