@@ -47,10 +47,9 @@ ALGO_FACTOR = {"sac": 1.0, "td3": 0.75, "ddpg": 0.6, "curl": 1.0, "ddpg_her": 0.
 PIXEL_UPDATE_MS_PER_SAMPLE = 13.0
 """CURL's conv encoder on 84x84 crops (critic, actor, key encoder, contrastive loss), per sample per
 member: measured 13-22 ms (K=1 batch 16: 218 ms; K=2 batch 32: 830 ms; K=1 batch 128 width 1024: 2.8 s)."""
-TRAIN_COUNTS_AGENT_STEPS = True
-"""d2rl.train (2026-12-13) advances `step` once per env.step() call, i.e. per agent decision, so with
-action repeat R a pixel run makes R x cfg.steps simulator steps, although RunConfig documents steps as
-environment steps after action repeat. The estimate follows what train does; flip this when it changes."""
+TRAIN_COUNTS_AGENT_STEPS = False
+"""False: d2rl.train counts environment steps after action repeat (one agent decision = R steps), so a
+pixel run makes cfg.steps / R decisions and updates."""
 STEP_MS = 1.0
 """Per member per environment step: policy forward, replay insert and sampling, loop bookkeeping."""
 ENV_MS = {"gym": 0.15, "dmc": 0.1, "rwrl": 0.15, "fetch": 1.0, "antmaze": 0.4, "manip": 0.8, "robosuite": 2.0}

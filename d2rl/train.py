@@ -67,8 +67,8 @@ def load_checkpoint(path: Path) -> dict:
     return torch.load(path, map_location="cpu", weights_only=True)
 
 
-def make_replay(cfg: RunConfig, hp: Any, obs_shape: tuple[int, ...], act_dim: int):
-    capacity = max(1, min(hp.buffer_size, cfg.steps))
+def make_replay(cfg: RunConfig, hp: Any, obs_shape: tuple[int, ...], act_dim: int, repeat: int = 1):
+    capacity = max(1, min(hp.buffer_size, math.ceil(cfg.steps / repeat)))
     if cfg.obs == "pixels":
         from d2rl.replay_pixels import FrameReplay
 
@@ -113,11 +113,14 @@ def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: b
     make_env = lambda s: envs.make(cfg.env, seed=s, obs=cfg.obs, action_repeat=cfg.action_repeat)
     train_envs = [make_env(s) for s in seeds]
     eval_envs = [make_env(s + EVAL_SEED_OFFSET) for s in seeds]
+    # budgets count environment steps after action repeat (the paper's "100K step score"): one agent
+    # decision advances `step` by the repeat
+    repeat = int(envs.describe(cfg.env, cfg.obs, cfg.action_repeat)["env_action_repeat"])
     obs_shape = train_envs[0].observation_space.shape
     act_dim = train_envs[0].action_space.shape[0]
     with torch.random.fork_rng(devices=[]):
         agent = agents.make(cfg, obs_shape, act_dim)
-    replay = make_replay(cfg, hp, obs_shape, act_dim)
+    replay = make_replay(cfg, hp, obs_shape, act_dim, repeat)
     action_rngs = [np.random.default_rng([s, 0xAC7]) for s in seeds]
     srank_rngs = [np.random.default_rng([s, 0x5A2]) for s in seeds]
 
@@ -139,7 +142,7 @@ def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: b
     run_ids = sink.open(cfg, tags or {}, params, run_ids=run_ids)
     try:
         return _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_rngs, srank_rngs,
-                     step, resets, ckpt, progress)
+                     step, resets, ckpt, progress, repeat)
     except BaseException as e:  # a crash marks the runs FAILED (a SIGKILL leaves them RUNNING: resumable)
         for k in range(K):
             try:
@@ -150,7 +153,7 @@ def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: b
 
 
 def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_rngs, srank_rngs,
-          step, resets, ckpt, progress) -> list[dict]:
+          step, resets, ckpt, progress, repeat: int = 1) -> list[dict]:
     K, seeds, device = len(cfg.seeds), list(cfg.seeds), torch.device(cfg.device)
     act_dim = train_envs[0].action_space.shape[0]
     failed: dict[int, str] = {}
@@ -206,7 +209,7 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
                    torch.as_tensor(term, device=device), first=first)
         first = ep_len == 0
         obs = next_obs
-        step += 1
+        prev, step = step, step + repeat
         # ---- learn ---------------------------------------------------------------------------
         t2 = tick()
         clock["env"] += t2 - t1
@@ -219,7 +222,7 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
         t3 = tick()
         clock["update"] += t3 - t2
         # ---- log -----------------------------------------------------------------------------
-        if step % LOG_EVERY == 0 or step == cfg.steps:
+        if step // LOG_EVERY > prev // LOG_EVERY or step >= cfg.steps:
             now = time.perf_counter()
             sps = (step - s_log) / max(now - t_log, 1e-9)
             t_log, s_log = now, step
@@ -237,7 +240,7 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
             if bar is not None:
                 bar.set_postfix(sps=f"{sps * K:.0f}", eval=f"{last_eval:.1f}")
         # ---- evaluate, srank, checkpoint ---------------------------------------------------
-        if step % cfg.eval_every == 0 or step == cfg.steps:
+        if step // cfg.eval_every > prev // cfg.eval_every or step >= cfg.steps:
             t4 = tick()
             mean, sd = evaluate(agent, eval_envs, cfg.eval_episodes, device)
             sr = srank_batch(agent, replay, cfg.srank_samples, srank_rngs)
@@ -261,7 +264,7 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
                               "replay": replay.state_dict(), "run_ids": list(run_ids), "resets": resets,
                               "action_rngs": [r.bit_generator.state for r in action_rngs]}, ckpt)
         if bar is not None:
-            bar.update(1)
+            bar.update(step - prev)
         clock["log"] += tick() - t3
         if len(failed) == K:
             break

@@ -128,3 +128,15 @@ def test_learns_pendulum(algo, tmp_path):
     curve = sink.curve(0)
     print(f"{algo} Pendulum-v1 d2rl-4 width 64, eval curve: {curve}")
     assert out[0]["final_return"] > -400, curve
+
+
+def test_steps_count_environment_steps_after_action_repeat(tmp_path):
+    """With action repeat 4 a 400-step budget is 100 agent decisions; evaluations land on the schedule."""
+    cfg = TINY.replace(seeds=(0,), steps=400, eval_every=200, action_repeat=4, hp=(("batch_size", 16),
+                                                                                 ("start_steps", 200)))
+    sink = MemorySink()
+    train(cfg, sink, ckpt_dir=tmp_path, progress=False)
+    assert [s for s, _ in sink.curve(0, "eval/return")] == [200, 400]
+    ck = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert ck["step"] == 400 and ck["replay"]["size"] == 100
+    assert sink.params["env.env_action_repeat"] == 4
