@@ -6,11 +6,13 @@ the floor. The update's median wall time over the floor is the efficiency ratio.
 
     python bench/bench_update.py                 # HalfCheetah-v5 shapes, width 256, batch 256
     python bench/bench_update.py --threads 1 2   # also compare intra-op thread counts
+    python bench/bench_update.py --precision fp32 bf16
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from collections import Counter
@@ -36,7 +38,7 @@ class RecordMatmuls(TorchDispatchMode):
     def __torch_dispatch__(self, func, types, args=(), kwargs=None):
         if func in MATMULS:
             a, b = (args[1], args[2]) if func in (aten.addmm.default, aten.baddbmm.default) else (args[0], args[1])
-            self.calls[(func, tuple(a.shape), tuple(b.shape), a.is_contiguous(), b.is_contiguous())] += 1
+            self.calls[(func, tuple(a.shape), tuple(b.shape), a.is_contiguous(), b.is_contiguous(), a.dtype)] += 1
         return func(*args, **(kwargs or {}))
 
 
@@ -49,10 +51,13 @@ def flops(shape_a: tuple[int, ...], shape_b: tuple[int, ...]) -> int:
     return 2 * nb * m * k * n
 
 
-def time_matmul(shape_a, shape_b, contig_a, contig_b, repeats: int) -> float:
-    """Median seconds of one matmul at these sizes (bmm for 3-d, mm for 2-d), layout as in the update."""
-    a = torch.randn(*shape_a) if contig_a else torch.randn(*shape_a[:-2], shape_a[-1], shape_a[-2]).transpose(-1, -2)
-    b = torch.randn(*shape_b) if contig_b else torch.randn(*shape_b[:-2], shape_b[-1], shape_b[-2]).transpose(-1, -2)
+def time_matmul(shape_a, shape_b, contig_a, contig_b, dtype, repeats: int) -> float:
+    """Median seconds of one matmul at these sizes and dtype (bmm for 3-d, mm for 2-d), layout as in the update."""
+    def make(shape, contig):
+        t = torch.randn(*shape) if contig else torch.randn(*shape[:-2], shape[-1], shape[-2]).transpose(-1, -2)
+        return t.to(dtype)
+
+    a, b = make(shape_a, contig_a), make(shape_b, contig_b)
     f = torch.bmm if a.dim() == 3 else torch.mm
     for _ in range(3):
         f(a, b)
@@ -64,9 +69,9 @@ def time_matmul(shape_a, shape_b, contig_a, contig_b, repeats: int) -> float:
     return statistics.median(ts)
 
 
-def make_agent(arch: str, depth: int, members: int, width: int):
+def make_agent(arch: str, depth: int, members: int, width: int, precision: str = "fp32"):
     cfg = RunConfig(algo="sac", policy_arch=arch, policy_depth=depth, q_arch=arch, q_depth=depth,
-                    policy_width=width, q_width=width, seeds=tuple(range(members)))
+                    policy_width=width, q_width=width, seeds=tuple(range(members)), hp=(("precision", precision),))
     return make(cfg, (OBS,), ACT)
 
 
@@ -76,16 +81,16 @@ def batch(members: int, size: int) -> dict[str, torch.Tensor]:
             "done": torch.zeros(members, size)}
 
 
-def measure(arch: str, depth: int, members: int, width: int, bsize: int, repeats: int) -> dict:
-    agent = make_agent(arch, depth, members, width)
+def measure(arch: str, depth: int, members: int, width: int, bsize: int, repeats: int, precision: str) -> dict:
+    agent = make_agent(arch, depth, members, width, precision)
     b = batch(members, bsize)
     for _ in range(5):
         agent.update(b)
     rec = RecordMatmuls()
     with rec:
         agent.update(b)
-    total_flops = sum(flops(a, bb) * n for (_, a, bb, _, _), n in rec.calls.items())
-    floor = sum(time_matmul(a, bb, ca, cb, repeats) * n for (_, a, bb, ca, cb), n in rec.calls.items())
+    total_flops = sum(flops(a, bb) * n for (_, a, bb, *_), n in rec.calls.items())
+    floor = sum(time_matmul(a, bb, ca, cb, dt, repeats) * n for (_, a, bb, ca, cb, dt), n in rec.calls.items())
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
@@ -103,16 +108,19 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--threads", type=int, nargs="+", default=[torch.get_num_threads()])
+    p.add_argument("--precision", nargs="+", default=["fp32"], choices=["fp32", "bf16"],
+                   help="bf16: hidden layers under bfloat16 autocast; its floor uses bf16 matmul rates")
     a = p.parse_args()
     configs = [("mlp", 2, 1), ("d2rl", 4, 1), ("mlp", 4, 1), ("mlp", 2, 5), ("d2rl", 4, 5)]
-    for threads in a.threads:
+    for threads, precision in [(t, pr) for pr in a.precision for t in a.threads]:
         torch.set_num_threads(threads)
         print(f"\nSAC update, HalfCheetah-v5 shapes (obs {OBS}, act {ACT}), width {a.width}, batch {a.batch}, "
-              f"{threads} intra-op thread(s), torch {torch.__version__}")
+              f"{precision}, {threads} intra-op thread(s), torch {torch.__version__}, "
+              f"load {os.getloadavg()[0]:.2f}")
         print(f"{'config':<14}{'GFLOP':>8}{'GFLOP/s':>9}{'floor ms':>10}{'update ms':>11}{'ratio':>7}{'matmuls':>9}")
         rows = {}
         for arch, depth, k in configs:
-            r = measure(arch, depth, k, a.width, a.batch, a.repeats)
+            r = measure(arch, depth, k, a.width, a.batch, a.repeats, precision)
             rows[r["config"]] = r
             print(f"{r['config']:<14}{r['gflop']:>8.3f}{r['rate']:>9.1f}{r['floor_ms']:>10.2f}"
                   f"{r['update_ms']:>11.2f}{r['ratio']:>7.2f}{r['matmuls']:>9}")

@@ -59,6 +59,8 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     b.add_argument("--hp", action="append", default=[], metavar="NAME=VALUE",
                    help="override any hyperparameter of the algorithm (repeatable)")
     b.add_argument("--device", default="cpu")
+    b.add_argument("--precision", default=None,
+                   help="hidden-layer matmuls: fp32 (default, the paper's) or bf16 (autocast; faster on AMX CPUs)")
     t = p.add_argument_group("tracking")
     t.add_argument("--experiment", default="d2rl", help="MLflow experiment name")
     t.add_argument("--tracking-uri", default=None,
@@ -77,7 +79,7 @@ def config_from_args(a: argparse.Namespace) -> RunConfig:
             raise ConfigError(f"malformed --hp {item!r}; expected NAME=VALUE")
         k, v = item.split("=", 1)
         hp[k.strip()] = _hp_value(v.strip())
-    for name in ("start_steps", "updates_per_step", "batch_size"):
+    for name in ("start_steps", "updates_per_step", "batch_size", "precision"):
         if getattr(a, name) is not None:
             hp[name] = getattr(a, name)
     return RunConfig(

@@ -205,6 +205,9 @@ class HParams:
         if unknown:
             raise ConfigError(f"unknown hyperparameter(s) {unknown} for {cls.__name__}; valid: {', '.join(names)}")
         out = cls(**overrides)
+        precision = getattr(out, "precision", "fp32")
+        if precision not in ("fp32", "bf16"):
+            raise ConfigError(f"unknown precision {precision!r}; valid choices: fp32, bf16")
         for f in dataclasses.fields(out):
             v = getattr(out, f.name)
             ref = f.default if f.default is not dataclasses.MISSING else None

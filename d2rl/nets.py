@@ -85,9 +85,14 @@ class Trunk(nn.Module):
             raise ValueError(f"expected input [K={self.members}, B, {self.in_dim}], got {tuple(x.shape)}")
         return x, lambda y: y
 
+    precision = "fp32"
+    """Compute precision of the hidden layers (`set_precision`); weights and the head stay fp32."""
+
     def forward(self, x: Tensor) -> Tensor:
         x, restore = self._packed(x)
-        return restore(self.head(self.features(x)))
+        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"):
+            h = self.features(x)
+        return restore(self.head(h.float()))
 
     def packed_features(self, x: Tensor) -> Tensor:
         x, restore = self._packed(x)
@@ -163,6 +168,24 @@ class ResNet(Trunk):
 
     def penultimate_weight(self, member: int) -> Tensor:
         return self.layers[-1].weight[member]
+
+
+PRECISIONS = ("fp32", "bf16")
+
+
+def set_precision(module: nn.Module, precision: str) -> nn.Module:
+    """Run the hidden layers of every trunk in ``module`` in ``precision``.
+
+    ``bf16``: autocast to bfloat16 inside the trunk's hidden layers (AMX / tensor-core matmuls, several
+    times the fp32 rate on CPUs that have them); parameters, optimiser state, the output head and every
+    loss stay fp32, so Q values and log-probabilities keep full precision. ``fp32``: plain float32.
+    """
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; valid choices: {', '.join(PRECISIONS)}")
+    for m in module.modules():
+        if isinstance(m, Trunk):
+            m.precision = precision
+    return module
 
 
 def make_net(arch: str, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1) -> Trunk:

@@ -78,27 +78,42 @@ def make_replay(cfg: RunConfig, hp: Any, obs_shape: tuple[int, ...], act_dim: in
     return ReplayBuffer(len(cfg.seeds), capacity, obs_shape, act_dim, list(cfg.seeds), device=cfg.device)
 
 
-def evaluate(agent: Any, eval_envs: list, episodes: int, device: torch.device) -> tuple[np.ndarray, np.ndarray]:
+def eval_seed(seed: int, episode: int, resets: int = 0) -> int:
+    """Seed of evaluation environment ``episode`` of a member: apart from training seeds and each other."""
+    return int(np.random.SeedSequence([seed, EVAL_SEED_OFFSET, episode, resets]).generate_state(1)[0])
+
+
+def evaluate(agent: Any, eval_envs: list[list], episodes: int, device: torch.device) -> tuple[np.ndarray, np.ndarray]:
     """Mean and SD of the deterministic policy's return over ``episodes`` episodes, per member.
 
-    Members step in lockstep so the policy runs batched; a member that finished waits.
+    Member k has P = ``len(eval_envs[k])`` environments that run side by side, so one batched policy call
+    serves all K x P episodes of a step (from states P = episodes: evaluation costs about one episode of
+    policy calls). With P = 1 (pixels: one renderer per member) the episodes run in turn. A finished
+    environment waits for the others.
     """
-    K = len(eval_envs)
+    K, P = len(eval_envs), len(eval_envs[0])
+    quota = [episodes // P + (e < episodes % P) for e in range(P)]
     returns: list[list[float]] = [[] for _ in range(K)]
-    obs = [e.reset()[0] for e in eval_envs]
-    ep_ret = np.zeros(K)
-    while min(len(r) for r in returns) < episodes:
-        act = agent.act(torch.as_tensor(np.stack(obs), device=device), explore=False).cpu().numpy()
-        for k, env in enumerate(eval_envs):
-            if len(returns[k]) >= episodes:
-                continue
-            o, r, term, trunc, _ = env.step(act[k])
-            ep_ret[k] += r
-            obs[k] = o
-            if term or trunc:
-                returns[k].append(ep_ret[k])
-                ep_ret[k] = 0.0
-                obs[k] = env.reset()[0]
+    done = np.zeros((K, P), dtype=int)
+    ep_ret = np.zeros((K, P))
+    obs = [[env.reset()[0] for env in row] for row in eval_envs]
+    while (done < np.array(quota)).any():
+        x = torch.as_tensor(np.array(obs), device=device)  # [K, P, ...]
+        act = agent.act(x[:, 0], explore=False)[:, None] if P == 1 else agent.act(x, explore=False)
+        act = act.cpu().numpy()
+        for k in range(K):
+            for e, env in enumerate(eval_envs[k]):
+                if done[k, e] >= quota[e]:
+                    continue
+                o, r, term, trunc, _ = env.step(act[k, e])
+                ep_ret[k, e] += r
+                obs[k][e] = o
+                if term or trunc:
+                    returns[k].append(ep_ret[k, e])
+                    ep_ret[k, e] = 0.0
+                    done[k, e] += 1
+                    if done[k, e] < quota[e]:
+                        obs[k][e] = env.reset()[0]
     arr = np.array(returns)
     return arr.mean(1), arr.std(1)
 
@@ -112,7 +127,8 @@ def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: b
     hp = agents.hp_class(cfg.algo).resolve(cfg.hp_dict)
     make_env = lambda s: envs.make(cfg.env, seed=s, obs=cfg.obs, action_repeat=cfg.action_repeat)
     train_envs = [make_env(s) for s in seeds]
-    eval_envs = [make_env(s + EVAL_SEED_OFFSET) for s in seeds]
+    parallel = cfg.eval_episodes if cfg.obs == "states" else 1  # pixels: one renderer per member
+    eval_envs = [[make_env(eval_seed(s, e)) for e in range(parallel)] for s in seeds]
     # budgets count environment steps after action repeat (the paper's "100K step score"): one agent
     # decision advances `step` by the repeat
     repeat = int(envs.describe(cfg.env, cfg.obs, cfg.action_repeat)["env_action_repeat"])
@@ -161,8 +177,10 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
 
     # A resumed run starts fresh episodes, seeded from (seed, step) so that resuming is repeatable.
     obs = np.stack([e.reset(seed=s + 7919 * resets if resets else s)[0] for e, s in zip(train_envs, seeds)])
-    for e, s in zip(eval_envs, seeds):
-        e.reset(seed=s + EVAL_SEED_OFFSET + 7919 * resets)
+    if resets:
+        for row, s in zip(eval_envs, seeds):
+            for e, env in enumerate(row):
+                env.reset(seed=eval_seed(s, e, resets))
     ep_ret, ep_len = np.zeros(K), np.zeros(K, dtype=int)
     first = np.ones(K, dtype=bool)  # the observation starts an episode (pixel replay stores its stack)
     acc: dict[str, torch.Tensor] = {}

@@ -112,3 +112,22 @@ def test_srank_on_matrices_of_known_rank():
     assert srank(torch.tensor([98.0, 1.0, 1.0])) == 2
     assert srank(torch.zeros(3)) == 0
     assert srank_of(torch.eye(50)) == 50
+
+
+@pytest.mark.parametrize("arch", sorted(ARCHS))
+def test_bf16_hidden_layers_keep_fp32_head_and_gradients(arch):
+    """bf16 autocast runs the hidden matmuls in bfloat16; outputs and gradients stay fp32 and close."""
+    from d2rl.nets import set_precision
+
+    torch.manual_seed(0)
+    net = make_net(arch, 11, 3, depth=4, width=64, members=2)
+    x = torch.randn(2, 32, 11)
+    ref = net(x)
+    set_precision(net, "bf16")
+    y = net(x)
+    assert y.dtype == torch.float32 and not torch.equal(y, ref)
+    torch.testing.assert_close(y, ref, rtol=0.05, atol=0.05)
+    y.sum().backward()
+    assert all(p.grad is not None and p.grad.dtype == torch.float32 for p in net.parameters())
+    with pytest.raises(ValueError, match="valid choices: fp32, bf16"):
+        set_precision(net, "fp16")

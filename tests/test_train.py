@@ -116,17 +116,17 @@ def test_dmc_states_smoke(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["sac", "td3"])
-def test_learns_pendulum(algo, tmp_path):
+@pytest.mark.parametrize("algo,precision", [("sac", "fp32"), ("td3", "fp32"), ("sac", "bf16")])
+def test_learns_pendulum(algo, precision, tmp_path):
     """D2RL-4 beats a random policy (about -1200) by a clear margin: mean eval return > -400 in 10k steps."""
     torch.set_num_threads(2)
     cfg = RunConfig(algo=algo, env="gym:Pendulum-v1", policy_arch="d2rl", policy_depth=4, q_arch="d2rl",
                     q_depth=4, policy_width=64, q_width=64, seeds=(0,), steps=10_000, eval_every=2_000,
-                    eval_episodes=10, hp=(("start_steps", 1000),))
+                    eval_episodes=10, hp=(("precision", precision), ("start_steps", 1000)))
     sink = MemorySink()
     out = train(cfg, sink, ckpt_dir=tmp_path, progress=False)
     curve = sink.curve(0)
-    print(f"{algo} Pendulum-v1 d2rl-4 width 64, eval curve: {curve}")
+    print(f"{algo} ({precision}) Pendulum-v1 d2rl-4 width 64, eval curve: {curve}")
     assert out[0]["final_return"] > -400, curve
 
 
@@ -140,3 +140,43 @@ def test_steps_count_environment_steps_after_action_repeat(tmp_path):
     ck = load_checkpoint(tmp_path / "checkpoint.pt")
     assert ck["step"] == 400 and ck["replay"]["size"] == 100
     assert sink.params["env.env_action_repeat"] == 4
+
+
+class _CountingEnv:
+    """Episodes of fixed length whose return is the episode's index: shows which episodes ran."""
+
+    def __init__(self, length: int):
+        self.length, self.t, self.episode = length, 0, -1
+
+    def reset(self, seed=None):
+        self.t, self.episode = 0, self.episode + 1
+        return np.zeros(3, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        r = float(self.episode) if self.t == 1 else 0.0
+        return np.zeros(3, np.float32), r, False, self.t >= self.length, {}
+
+
+class _Policy:
+    def __init__(self):
+        self.shapes = []
+
+    def act(self, obs, explore):
+        self.shapes.append(tuple(obs.shape))
+        return torch.zeros(*obs.shape[:-1], 1)
+
+
+@pytest.mark.parametrize("parallel,episodes", [(1, 3), (3, 3), (3, 5)])
+def test_evaluate_runs_each_episode_once_side_by_side(parallel, episodes):
+    from d2rl.train import evaluate
+
+    envs_ = [[_CountingEnv(4) for _ in range(parallel)] for _ in range(2)]
+    pol = _Policy()
+    mean, sd = evaluate(pol, envs_, episodes, torch.device("cpu"))
+    quota = [episodes // parallel + (e < episodes % parallel) for e in range(parallel)]
+    expected = np.mean([i for q in quota for i in range(q)])
+    np.testing.assert_allclose(mean, [expected, expected])
+    assert len(pol.shapes) == 4 * max(quota)  # one batched call per step for all members and envs
+    assert pol.shapes[0] == ((2, 3) if parallel == 1 else (2, parallel, 3))
+    assert [[e.episode for e in row] for row in envs_][0] == [q - 1 for q in quota]  # no reset after the last

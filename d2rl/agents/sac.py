@@ -23,7 +23,7 @@ from d2rl.agents.common import (
     trunk_sranks,
 )
 from d2rl.config import HParams, RunConfig
-from d2rl.nets import seeded_members
+from d2rl.nets import seeded_members, set_precision
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,9 @@ class SACParams(HParams):
     """Gradient updates per environment step (pranz24: 1)."""
     update_during_start: bool = True
     """Update during the random start steps once the replay holds a batch (pranz24 does)."""
+    precision: str = "fp32"
+    """Hidden-layer matmuls: `fp32` (the paper's), or `bf16` autocast (faster on AMX CPUs and GPUs; heads,
+    losses and optimiser stay fp32). A compute choice of ours, not the paper's."""
 
 
 class SAC:
@@ -79,15 +82,19 @@ class SAC:
         self.q_opt = adam(self.q.parameters(), self.hp.lr_q)
         self.alpha_opt = adam([self.log_alpha], self.hp.lr_alpha)
         self.noise = MemberNoise(self.seeds)
+        for net in self.modules().values():  # targets too: they compute the TD target
+            set_precision(net, self.hp.precision)
 
     @torch.no_grad()
     def act(self, obs: Tensor, explore: bool) -> Tensor:
-        """Actions ``[K, A]`` for observations ``[K, obs_dim]``."""
-        obs = obs.unsqueeze(1)
+        """Actions ``[K, A]`` for observations ``[K, obs_dim]`` (or ``[K, P, A]`` for ``[K, P, obs_dim]``)."""
+        one = obs.dim() == 2
+        obs = obs.unsqueeze(1) if one else obs
         if not explore:
-            return self.actor(obs).squeeze(1)
-        eps = self.noise.normal(1, self.act_dim).to(self.device)
-        return self.actor.sample(obs, eps)[0].squeeze(1)
+            a = self.actor(obs)
+        else:
+            a = self.actor.sample(obs, self.noise.normal(obs.shape[1], self.act_dim).to(self.device))[0]
+        return a.squeeze(1) if one else a
 
     def update(self, b: dict[str, Tensor]) -> dict[str, Tensor]:
         """One SAC step for every member on its own batch ``[K, B, ...]``; returns per-member scalars."""

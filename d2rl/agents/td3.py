@@ -14,7 +14,7 @@ from torch import Tensor
 
 from d2rl.agents.common import DeterministicActor, EnsembleQ, MemberNoise, adam, frozen, polyak, trunk_sranks
 from d2rl.config import HParams, RunConfig
-from d2rl.nets import seeded_members
+from d2rl.nets import seeded_members, set_precision
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,9 @@ class TD3Params(HParams):
     """Gradient updates per environment step."""
     update_during_start: bool = False
     """sfujim/TD3 main.py trains only from start_timesteps on."""
+    precision: str = "fp32"
+    """Hidden-layer matmuls: `fp32` (the paper's), or `bf16` autocast (faster on AMX CPUs and GPUs; heads,
+    losses and optimiser stay fp32). A compute choice of ours, not the paper's."""
 
 
 @dataclass(frozen=True)
@@ -82,14 +85,19 @@ class TD3:
         self.pi_opt = adam(self.actor.parameters(), self.hp.lr_policy)
         self.q_opt = adam(self.q.parameters(), self.hp.lr_q)
         self.noise = MemberNoise(self.seeds)
+        for net in self.modules().values():  # targets too: they compute the TD target
+            set_precision(net, self.hp.precision)
         self.n_updates = 0
         self._last_pi_loss = torch.zeros(self.K, device=self.device)
 
     @torch.no_grad()
     def act(self, obs: Tensor, explore: bool) -> Tensor:
-        a = self.actor(obs.unsqueeze(1)).squeeze(1)
+        """Actions ``[K, A]`` for observations ``[K, obs_dim]`` (or ``[K, P, A]`` for ``[K, P, obs_dim]``)."""
+        one = obs.dim() == 2
+        a = self.actor(obs.unsqueeze(1) if one else obs)
+        a = a.squeeze(1) if one else a
         if explore:
-            a = a + self.hp.exploration_noise * self.noise.normal(self.act_dim).to(self.device)
+            a = a + self.hp.exploration_noise * self.noise.normal(*a.shape[1:]).to(self.device)
         return a.clamp(-1.0, 1.0)
 
     def update(self, b: dict[str, Tensor]) -> dict[str, Tensor]:
