@@ -37,7 +37,7 @@ profiles:
     eval_episodes: 10          # paper SAC table
     start_steps: null          # the algorithm's value above (10000)
   quick:
-    note: "10 members x 15k updates ~ 150k member-updates (~20 min at --max-concurrent 1); curves are not comparable to the paper"
+    note: "10 members x 15k updates ~ 150k member-updates; measured 17 min wall on 2 shared cores (results/quick/figure2-sweep.log); curves are not comparable to the paper"
     steps: 16000
     seeds: [0, 1]
     width: 64
