@@ -9,7 +9,7 @@ The same work, S seeds of SAC (HalfCheetah-v5, width 256, batch 256, ``--start``
 Printed: wall time and aggregate seed-steps per second of each layout (medians of ``--repeats``).
 This is what sets `d2rl-sweep reproduce`'s default of 1 CPU per trial and `D2RL_THREADS`.
 
-    python bench/bench_threads.py --seeds 2 --steps 1000
+    python bench/bench_threads.py --seeds 2 --start 1000 --steps 1000   # rates: 1000-step windows after the start
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def layout(procs: list[tuple[list[int], int]], start: int, steps: int) -> tuple[
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, default=2)
-    p.add_argument("--start", type=int, default=500)
+    p.add_argument("--start", type=int, default=1000)
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--repeats", type=int, default=1)
     a = p.parse_args()

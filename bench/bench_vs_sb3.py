@@ -13,6 +13,7 @@ and the medians are printed with their ratios. Needs the bench extra: `pip insta
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import time
@@ -48,12 +49,14 @@ def sb3_sps(start: int, steps: int, seed: int) -> float:
 
 
 def ours(start: int, steps: int, seeds: tuple[int, ...], arch: str = "mlp", depth: int = 2,
-         sink=None, eval_every: int | None = None, eval_episodes: int = 1) -> tuple[float, dict]:
+         sink=None, eval_every: int | None = None, eval_episodes: int = 1,
+         precision: str = "fp32") -> tuple[float, dict]:
     """Per-seed env steps/s over the learning phase, and the run's time split."""
     cfg = RunConfig(algo="sac", env=f"gym:{ENV}", policy_arch=arch, policy_depth=depth, q_arch=arch, q_depth=depth,
                     policy_width=256, q_width=256, seeds=seeds, steps=start + steps,
                     eval_every=eval_every or start + steps, eval_episodes=eval_episodes,
-                    hp=(("start_steps", start), ("batch_size", 256), ("update_during_start", False)))
+                    hp=(("start_steps", start), ("batch_size", 256), ("update_during_start", False),
+                        ("precision", precision)))
     sink = sink or MemorySink()
     out = train(cfg, sink, ckpt_dir=None, progress=False)
     split = out[0]["time"]
@@ -74,18 +77,20 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--threads", type=int, default=torch.get_num_threads())
     p.add_argument("--split", action="store_true", help="also time a run with default eval and MLflow")
+    p.add_argument("--bf16", action="store_true", help="also ours with bf16 hidden layers (AMX CPUs)")
     a = p.parse_args()
     torch.set_num_threads(a.threads)
-    res: dict[str, list[float]] = {"sb3": [], "ours": [], "ours5": []}
+    names = ["sb3", "ours", "ours5"] + (["ours_bf16", "ours5_bf16"] if a.bf16 else [])
+    res: dict[str, list[float]] = {n: [] for n in names}
     for r in range(a.repeats):
-        order = ["sb3", "ours", "ours5"] if r % 2 == 0 else ["ours5", "ours", "sb3"]
-        for name in order:
+        for name in (names if r % 2 == 0 else names[::-1]):
+            prec = "bf16" if name.endswith("bf16") else "fp32"
             if name == "sb3":
                 res[name].append(sb3_sps(a.start, a.steps, seed=r))
-            elif name == "ours":
-                res[name].append(ours(a.start, a.steps, (r,))[0])
+            elif name.startswith("ours5"):
+                res[name].append(5 * ours(a.start, a.steps, tuple(range(5)), precision=prec)[0])
             else:
-                res[name].append(5 * ours(a.start, a.steps, tuple(range(5)))[0])
+                res[name].append(ours(a.start, a.steps, (r,), precision=prec)[0])
             print(f"  repeat {r}: {name} {res[name][-1]:.1f} steps/s", flush=True)
     med = {k: statistics.median(v) for k, v in res.items()}
     print(f"\nSAC 256x2, batch 256, {ENV}, {a.start} random steps then {a.steps} learning steps, "
@@ -94,6 +99,11 @@ def main() -> None:
     print(f"{'Stable-Baselines3, 1 seed':<30}{med['sb3']:>12.1f}{1.0:>8.2f}")
     print(f"{'d2rl, 1 seed':<30}{med['ours']:>12.1f}{med['ours'] / med['sb3']:>8.2f}")
     print(f"{'d2rl, 5 packed seeds (sum)':<30}{med['ours5']:>12.1f}{med['ours5'] / med['sb3']:>8.2f}")
+    if a.bf16:
+        print(f"{'d2rl bf16, 1 seed':<30}{med['ours_bf16']:>12.1f}{med['ours_bf16'] / med['sb3']:>8.2f}")
+        print(f"{'d2rl bf16, 5 packed (sum)':<30}{med['ours5_bf16']:>12.1f}{med['ours5_bf16'] / med['sb3']:>8.2f}")
+    print(f"load average {os.getloadavg()[0]:.2f}; repeats: " + "; ".join(
+        f"{n} " + ",".join(f"{v:.0f}" for v in vs) for n, vs in res.items()))
     if a.split:
         steps = max(a.steps, 10_000)
         with tempfile.TemporaryDirectory() as tmp:

@@ -3,14 +3,18 @@
 Each file declares one figure or table of the paper: its environments, its variants (algorithm,
 observation kind and the policy/Q architectures), the algorithm hyperparameters with their
 source, the paper's printed numbers (tables) and three budgets (`paper`, `quick`, `smoke`).
-This module reads a file strictly (an unknown key, a wrong type, a bad budget raises
-`ConfigError` naming the key, the file and the valid keys) and turns (artifact, profile) into
-trials: one `Trial` per grid point (env × variant), all seeds packed into `cfg.seeds`.
+This module reads a file strictly (an unknown or repeated key, a wrong type, a bad budget raises
+`ConfigError` naming the key, the file and the valid keys; YAML's safe loader: data only, no code)
+and turns (artifact, profile) into trials: one `Trial` per grid point (env × variant), all seeds
+packed into `cfg.seeds`.
 
     art = load("table1")
     art.trials("paper")            # 36 trials, each with 5 packed seeds
     art.member_hashes("paper")     # {cfg.member_hash(seed): (variant label, env, seed)}
     art.missing("paper")           # reasons why some trials cannot be built yet ([] = buildable)
+
+Files come from experiments/ unless `directory`, $D2RL_EXPERIMENTS_DIR (or the older $D2RL_EXPERIMENTS) or
+`d2rl-sweep reproduce --experiments-dir` names another folder (e.g. a test's tiny grid).
 
 Artifacts that reuse another one's runs (Table 3 uses Figure 4's TD3 runs) declare
 `reuses: <artifact>` and no profiles: their trials and hashes are the reused artifact's.
@@ -56,7 +60,22 @@ PROFILES = ("paper", "quick", "smoke")
 CLAIMS = range(1, 10)
 """Claim numbers of ../shared/specs/paper-matrix.md."""
 
-EXPERIMENTS_DIR = Path(os.environ.get("D2RL_EXPERIMENTS", Path(__file__).resolve().parent.parent / "experiments"))
+EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+"""The repository's declarations: the default folder."""
+EXPERIMENTS_ENV = ("D2RL_EXPERIMENTS_DIR", "D2RL_EXPERIMENTS")
+"""Environment variables naming another folder of declarations (first set wins; read at call time)."""
+
+
+def experiments_dir(directory: str | Path | None = None) -> Path:
+    """The folder of declarations: `directory`, else $D2RL_EXPERIMENTS_DIR (or $D2RL_EXPERIMENTS), else
+    experiments/. Read at each call, not at import, so a sweep (or a test) can point at its own small files."""
+    if directory is None:
+        directory = next((os.environ[v] for v in EXPERIMENTS_ENV if os.environ.get(v)), EXPERIMENTS_DIR)
+    folder = Path(directory)
+    if not folder.is_dir():
+        raise ConfigError(f"experiments directory {str(folder)!r} is not a folder; pass a folder of <artifact>.yaml "
+                          f"files (--experiments-dir or ${EXPERIMENTS_ENV[0]}), default {EXPERIMENTS_DIR}")
+    return folder
 
 _TOP_KEYS_REQUIRED = ("name", "kind", "title", "claims", "metric", "envs", "variants", "baseline", "treatment")
 _TOP_KEYS_OPTIONAL = (
@@ -292,6 +311,25 @@ def _short(labels: list[str], n: int = 4) -> str:
 
 
 # ---- reading the files -------------------------------------------------------------------------
+class _StrictLoader(yaml.SafeLoader):
+    """YAML's safe loader (plain data only, never Python objects or code) that also refuses a key given twice:
+    plain YAML keeps the last one silently, so `steps: 100` then `steps: 5` would hide a typo."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: set = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                duplicate = key in seen
+            except TypeError:  # an unhashable key: the base loader reports it
+                continue
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (each key may appear once)", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 def _fail(where: str, msg: str) -> ConfigError:
     return ConfigError(f"{where}: {msg}")
 
@@ -485,7 +523,7 @@ def load_file(path: str | Path, directory: str | Path | None = None, _stack: tup
     path = Path(path)
     where = str(path)
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = yaml.load(path.read_text(), Loader=_StrictLoader)  # a SafeLoader: data only, no Python objects
     except FileNotFoundError:
         raise ConfigError(f"no experiment file {where}") from None
     except yaml.YAMLError as e:
@@ -577,7 +615,7 @@ def load_file(path: str | Path, directory: str | Path | None = None, _stack: tup
 
 def load(name: str, directory: str | Path | None = None) -> Artifact:
     """The artifact `name` (e.g. `table1`, `figure6a`) from experiments/<name>.yaml."""
-    folder = Path(directory) if directory is not None else EXPERIMENTS_DIR
+    folder = experiments_dir(directory)
     available = names(folder)
     if name not in available:
         raise ConfigError(f"unknown artifact {name!r}; valid artifacts: {', '.join(available)}")
@@ -585,7 +623,7 @@ def load(name: str, directory: str | Path | None = None) -> Artifact:
 
 
 def names(directory: str | Path | None = None) -> list[str]:
-    folder = Path(directory) if directory is not None else EXPERIMENTS_DIR
+    folder = experiments_dir(directory)
     found = sorted(p.stem for p in folder.glob("*.yaml"))
     order = {n: i for i, n in enumerate(ARTIFACTS)}
     return sorted(found, key=lambda n: (order.get(n, len(order)), n))

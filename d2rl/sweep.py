@@ -7,11 +7,19 @@
 Order of work: parse and validate everything (bad input: exit 2, naming the bad value and the
 choices; an artifact that cannot be built yet is refused before anything starts and its missing
 pieces are listed) → look up MLflow for runs already FINISHED (tag `config_hash` =
-`cfg.member_hash(seed)`) → pack the unfinished seeds of each grid point into one trial → one Ray
-Tune trial per packed grid point (1 CPU each, at most `--max-concurrent` at once), each calling
-`d2rl.train.train` with `ckpt_dir=results/checkpoints/<trial hash>` so a killed sweep resumes
-where it stopped and reuses its MLflow runs → a one-line live view → the list of failed runs
-(exit 1 if any).
+`cfg.member_hash(seed)`) → pack the unfinished seeds of each grid point into one trial → probe
+what the launch needs (Ray `--address`, tracking store, results folder: unreachable or unwritable
+is exit 2, in seconds, before anything is written) → create the store and experiment from the
+driver → one Ray Tune trial per packed grid point (1 CPU each, at most `--max-concurrent` at once),
+each calling `d2rl.train.train` with `ckpt_dir=results/checkpoints/<trial hash>` → a one-line
+live view → the list of failed runs (exit 1 if any).
+
+Faults: a trial whose worker dies (SIGKILL, OOM) is restarted up to TRIAL_RETRIES times and resumes
+from its last checkpoint with the same MLflow runs; a killed driver is re-run with the same command,
+which skips FINISHED runs (never touched), resumes checkpointed trials and replaces runs that died
+before their first checkpoint (`d2rl.tracking.retire_unfinished`): the active runs are the grid.
+A numerical fault or an exception in training ends only that trial: its runs are FAILED with a
+`failure_reason` tag and the rest of the sweep goes on.
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ import argparse
 import math
 import os
 import shutil
+import socket
 import sys
 import tempfile
 import time
@@ -31,6 +40,11 @@ from d2rl.config import ConfigError, RunConfig, parse_seeds
 from d2rl.experiments import PROFILES, Artifact, Trial, load, names
 
 EXIT_OK, EXIT_FAILED_RUNS, EXIT_USAGE = 0, 1, 2
+TRIAL_RETRIES = 2
+"""Restarts of a trial whose worker process died (each resumes from the trial's checkpoint). An exception in
+training is not retried: `_run_unit` returns it, its runs are already FAILED with the reason."""
+PROBE_TIMEOUT_S = 3.0
+"""How long the pre-launch probes of --address and an http --tracking-uri wait for an answer."""
 
 
 # ---- the cost model behind --dry-run's CPU-hours ----------------------------------------------------
@@ -161,6 +175,8 @@ class Plan:
     results: Path
     concurrency: int = 1
     store_checked: bool = False
+    stale: list[str] = field(default_factory=list)
+    """config_hash of planned runs that MLflow shows RUNNING: left by a killed sweep (resumed or replaced)."""
 
     @property
     def units(self) -> list[Unit]:
@@ -189,7 +205,7 @@ def _fmt_time(seconds: float) -> str:
 
 
 def _select(args: argparse.Namespace) -> list[str]:
-    available = names()
+    available = names(getattr(args, "experiments_dir", None))
     if args.all:
         return available
     kind, value = ("table", args.table) if args.table is not None else ("figure", args.figure)
@@ -226,19 +242,27 @@ def make_plan(args: argparse.Namespace) -> Plan:
 
     items = []
     for name in selected:
-        art = load(name)
+        art = load(name, getattr(args, "experiments_dir", None))
         art.profile(args.profile)
         items.append(ArtifactPlan(art, art.trials(args.profile, seeds), missing=art.missing(args.profile)))
     plan = Plan(args.profile, items, uri, args.experiment, results, concurrency=args.max_concurrent)
     try:
-        finished = finished_hashes(plan, create=False)
+        if uri.startswith(("http://", "https://")):
+            from d2rl.tracking import probe_http
+
+            probe_http(uri, timeout=PROBE_TIMEOUT_S)  # MLflow's client would retry a dead server for minutes
+        runs = _runs_by_hash(plan.tracking_uri, plan.experiment, create=False)
     except Exception as e:  # noqa: BLE001 - an unreachable store: a dry run still shows the grid
         if not args.dry_run:
-            raise ConfigError(f"cannot read MLflow at {uri!r}: {e}") from None
+            msg = str(e) if isinstance(e, ConfigError) else f"cannot read MLflow at {uri!r}: {e}"
+            raise ConfigError(msg) from None
         print(f"warning: cannot read MLflow at {uri!r} ({type(e).__name__}); counting nothing as finished",
               file=sys.stderr)
-        finished = None
+        runs = None
+    finished = None if runs is None else {h for h, rs in runs.items() if any(st == "FINISHED" for _, st, _ in rs)}
     _pack(plan, finished, pack=not args.no_pack)
+    planned = {u.cfg.member_hash(s) for u in plan.units for s in u.cfg.seeds}
+    plan.stale = sorted({h for h in planned for _, st, _ in (runs or {}).get(h, []) if st == "RUNNING"})
     return plan
 
 
@@ -275,6 +299,75 @@ def _pack(plan: Plan, finished: set[str] | None, pack: bool) -> None:
                 if g:
                     cfg = t.cfg.replace(seeds=tuple(g))
                     it.units.append(Unit(t, cfg, estimate(cfg)))
+
+
+# ---- before launch: can the sweep reach and write what it needs? -----------------------------------
+HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+"""An HTTP/2 client preface and an empty SETTINGS frame: a gRPC server (Ray's GCS, Ray client) answers SETTINGS."""
+
+
+def check_ray_address(address: str | None, timeout: float = PROBE_TIMEOUT_S) -> None:
+    """An HTTP/2 (gRPC) handshake with `--address` within `timeout` seconds; ray.init retries a dead one ~30 s.
+
+    A handshake, not a bare TCP connect: a proxy or firewall that accepts any connection answers no SETTINGS.
+    `auto` and `local` are left to Ray; without --address the sweep starts a local Ray on 127.0.0.1.
+    """
+    if not address or address in ("auto", "local"):
+        return
+    forms = "valid forms: <host>:<port> of a running Ray head (ray start --head), ray://<host>:<port>, auto"
+    host, sep, port = address.split("://", 1)[-1].rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ConfigError(f"malformed --address {address!r}; {forms}; or leave it out to start a local Ray")
+    why = "it answers, but not as a gRPC server"
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout) as conn:
+            conn.settimeout(timeout)
+            conn.sendall(HTTP2_PREFACE)
+            head = conn.recv(9)
+            if len(head) >= 4 and head[3] == 0x04:  # the server's SETTINGS frame
+                why = None if "://" in address else _gcs_answers(f"{host}:{port}", timeout)
+    except OSError as e:
+        why = e.strerror or str(e) or type(e).__name__
+    if why:
+        raise ConfigError(f"cannot reach Ray at --address {address!r} ({why}; waited {timeout:g}s); {forms}; "
+                          "or leave --address out to start a local Ray on 127.0.0.1")
+
+
+def _gcs_answers(address: str, timeout: float) -> str | None:
+    """None when a Ray GCS at `address` gives its cluster id within `timeout` seconds, else why not.
+
+    Uses the client that ray.init itself connects with (a proxy may answer HTTP/2 for any address)."""
+    import threading
+
+    try:
+        from ray._raylet import GcsClient
+    except ImportError:  # Ray's internals moved: the handshake above has to do
+        return None
+    answer: list[str | None] = []
+
+    def ask() -> None:
+        try:
+            GcsClient(address=address).cluster_id  # noqa: B018 - the RPC is the point
+            answer.append(None)
+        except Exception as e:  # noqa: BLE001 - RpcError and friends
+            answer.append(f"not a Ray GCS: {type(e).__name__}: {str(e)[:200]}")
+
+    t = threading.Thread(target=ask, daemon=True)
+    t.start()
+    t.join(timeout)
+    return answer[0] if answer else "no answer from a Ray GCS"
+
+
+def check_launch(plan: Plan, args: argparse.Namespace) -> None:
+    """Probe Ray, the tracking store and the results folder (ConfigError: exit 2, nothing launched).
+
+    Only the probes write, and only a small temporary file (folders they create stay only if writable).
+    """
+    from d2rl.tracking import check_tracking_uri, probe_writable
+
+    check_ray_address(args.address)
+    check_tracking_uri(plan.tracking_uri)
+    probe_writable(plan.results, "--results-dir")
 
 
 # ---- MLflow lookups ------------------------------------------------------------------------------
@@ -315,9 +408,10 @@ def finished_hashes(plan: Plan, create: bool = False) -> set[str] | None:
     return {h for h, rs in runs.items() if any(st == "FINISHED" for _, st, _ in rs)}
 
 
-def failed_runs(plan: Plan, hashes: set[str]) -> list[tuple[str, str, str]]:
+def failed_runs(plan: Plan, hashes: set[str], runs: dict | None = None) -> list[tuple[str, str, str]]:
     """(run name, run id, reason) of the planned runs that have no FINISHED run and a FAILED one."""
-    runs = _runs_by_hash(plan.tracking_uri, plan.experiment, create=False) or {}
+    if runs is None:
+        runs = _runs_by_hash(plan.tracking_uri, plan.experiment, create=False) or {}
     out = []
     for h in sorted(hashes):
         rs = runs.get(h, [])
@@ -435,7 +529,10 @@ def _make_callback(view: LiveView):
             view.show(force=view.tty)
 
         def on_trial_complete(self, iteration, trials, trial, **info):
-            view.done[self._index(trial)] = time.monotonic()
+            i = self._index(trial)
+            view.done[i] = time.monotonic()
+            if (trial.last_result or {}).get("error"):
+                view.failed.add(i)
             view.show(force=True)
 
         def on_trial_error(self, iteration, trials, trial, **info):
@@ -458,9 +555,15 @@ def _run_unit(config: dict, units: list[dict], tracking_uri: str, experiment: st
 
     u = units[int(config["unit"])]
     cfg = RunConfig.from_dict(u["cfg"])
-    sink = MLflowSink(tracking_uri, experiment)
-    out = train(cfg, sink, ckpt_dir=Path(ckpt_root) / cfg.trial_hash(), resume=True, progress=False,
-                tags=u["tags"])
+    try:
+        sink = MLflowSink(tracking_uri, experiment)
+        out = train(cfg, sink, ckpt_dir=Path(ckpt_root) / cfg.trial_hash(), resume=True, progress=False,
+                    tags=u["tags"])
+    except Exception as e:  # noqa: BLE001 - train marked the runs FAILED; returned so that Tune does not retry
+        import traceback
+
+        traceback.print_exc()  # into the trial's log under <results>/ray
+        return {"members": len(cfg.seeds), "failed": len(cfg.seeds), "error": f"{type(e).__name__}: {e}"[:2000]}
     return {"members": len(out), "failed": sum(1 for o in out if o.get("status") != "FINISHED")}
 
 
@@ -475,7 +578,8 @@ def _worker_env(threads: int) -> dict[str, str]:
 def launch(plan: Plan, args: argparse.Namespace, out=sys.stdout) -> list[str]:
     """Run the plan's units through Ray Tune; returns descriptions of trials Tune saw fail."""
     units = plan.units
-    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    if not args.address:  # a local Ray advertises and binds 127.0.0.1 only with this off (read at `import ray`)
+        os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # with verbose=0: no tables of Ray's own
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ["RAY_CHDIR_TO_TRIAL_DIR"] = "0"
@@ -495,9 +599,19 @@ def launch(plan: Plan, args: argparse.Namespace, out=sys.stdout) -> list[str]:
         if args.address:
             ray.init(address=args.address, **common)
         else:
-            temp = tempfile.mkdtemp(prefix="d2rl-ray-", dir="/tmp")
+            # Ray's sockets live under it (a path of at most 107 bytes): a short root, $RAY_TMPDIR or /tmp
+            temp = tempfile.mkdtemp(prefix="d2rl-ray-", dir=os.environ.get("RAY_TMPDIR") or "/tmp")
+            from ray._private import ray_constants
+
+            # else Ray replaces 127.0.0.1 by the host's public address and listens on every interface
+            ray_constants.ENABLE_RAY_CLUSTER = False  # (ray imported earlier in this process read the env var)
             ray.init(num_cpus=args.cpus or os.cpu_count() or 2, _temp_dir=temp,
                      _node_ip_address="127.0.0.1", **common)
+            host = ray.get_runtime_context().gcs_address.rsplit(":", 1)[0]
+            if host not in ("127.0.0.1", "localhost", "::1"):
+                ray.shutdown()
+                raise RuntimeError(f"the local Ray came up on {host}, not 127.0.0.1; pass --address to use a "
+                                   "cluster on purpose")
         started_here = True
     logging.getLogger("ray.tune").setLevel(logging.CRITICAL)  # trial errors: reported below, with their logs
     errors: list[str] = []
@@ -515,7 +629,7 @@ def launch(plan: Plan, args: argparse.Namespace, out=sys.stdout) -> list[str]:
             run_config=tune.RunConfig(
                 name=f"{label}-{plan.profile}-{time.strftime('%Y%m%d-%H%M%S')}",
                 storage_path=str(storage), verbose=0, callbacks=[_make_callback(view)],
-                failure_config=tune.FailureConfig(max_failures=0),
+                failure_config=tune.FailureConfig(max_failures=TRIAL_RETRIES),
                 checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
             ),
         )
@@ -523,11 +637,13 @@ def launch(plan: Plan, args: argparse.Namespace, out=sys.stdout) -> list[str]:
         grid = tuner.fit()
         view.close()
         for r in grid:
+            i = int(r.config["unit"]) if r.config else -1
+            what = f"{units[i].trial.label} seeds {_fmt_seeds(units[i].cfg.seeds)}" if i >= 0 else "?"
             if r.error is not None:
-                i = int(r.config["unit"]) if r.config else -1
-                what = f"{units[i].trial.label} seeds {_fmt_seeds(units[i].cfg.seeds)}" if i >= 0 else "?"
                 first = str(r.error).strip().splitlines()
                 errors.append(f"{what}: {first[-1] if first else type(r.error).__name__} (log: {r.path})")
+            elif (r.metrics or {}).get("error"):
+                errors.append(f"{what}: {_summary(r.metrics['error'])} (log: {r.path})")
     finally:
         if started_here:
             ray.shutdown()
@@ -537,6 +653,12 @@ def launch(plan: Plan, args: argparse.Namespace, out=sys.stdout) -> list[str]:
             else:
                 shutil.rmtree(temp, ignore_errors=True)
     return errors
+
+
+def _summary(error: str, limit: int = 400) -> str:
+    """An error on one line, without SQL and parameter dumps (an MlflowException's cause is on its 2nd line)."""
+    skip = ("[SQL", "[parameters", "(Background")
+    return " ".join(ln.strip() for ln in error.splitlines() if ln.strip() and not ln.startswith(skip))[:limit]
 
 
 # ---- the command ----------------------------------------------------------------------------------
@@ -564,18 +686,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--experiment", default="d2rl", help="MLflow experiment name (default d2rl)")
     p.add_argument("--results-dir", default="results",
                    help="checkpoints (<dir>/checkpoints/<trial hash>) and Ray files (<dir>/ray); default results")
+    p.add_argument("--experiments-dir", default=None,
+                   help="folder of <artifact>.yaml declarations (default: $D2RL_EXPERIMENTS_DIR, else experiments/)")
     p.add_argument("--dry-run", action="store_true", help="print the grid and the cost; launch and write nothing")
     p.add_argument("--no-pack", action="store_true", help="one trial per seed instead of one per grid point")
 
 
-def reproduce(args: argparse.Namespace, out=sys.stdout, err=sys.stderr) -> int:
-    """`d2rl-sweep reproduce`; returns the exit status (0 ok, 1 failed runs, 2 bad input / refused)."""
+def reproduce(args: argparse.Namespace, out=None, err=None) -> int:
+    """`d2rl-sweep reproduce`; returns the exit status (0 ok, 1 failed runs, 2 bad input / refused).
+
+    `out` and `err` default to sys.stdout and sys.stderr as they are at the call (not at import)."""
+    out, err = out or sys.stdout, err or sys.stderr
     try:
         plan = make_plan(args)
-        if not args.dry_run:
-            from d2rl.tracking import check_tracking_uri
-
-            check_tracking_uri(plan.tracking_uri)
     except ConfigError as e:
         print(f"d2rl-sweep reproduce: error: {e}", file=err)
         return EXIT_USAGE
@@ -589,20 +712,44 @@ def reproduce(args: argparse.Namespace, out=sys.stdout, err=sys.stderr) -> int:
     if refused:
         print(f"d2rl-sweep reproduce: error: {refused}", file=err)
         return EXIT_USAGE
-    print_plan(plan, out=out, detail=False)
     if not plan.units:
+        print_plan(plan, out=out, detail=False)
         print("nothing to run: every run of the selection is FINISHED in MLflow", file=out)
         return EXIT_OK
+    try:
+        check_launch(plan, args)
+        from d2rl.tracking import prepare_store
+
+        prepare_store(plan.tracking_uri, plan.experiment)
+    except ConfigError as e:
+        print(f"d2rl-sweep reproduce: error: {e}", file=err)
+        return EXIT_USAGE
+    print_plan(plan, out=out, detail=False)
+    if plan.stale:
+        print(f"{len(plan.stale)} run(s) still RUNNING from an earlier sweep that died: each resumes from its "
+              "trial's checkpoint, or is replaced by a new run where none was written", file=out)
     errors = launch(plan, args, out=out)
     hashes = {u.cfg.member_hash(s) for u in plan.units for s in u.cfg.seeds}
-    failed = failed_runs(plan, hashes)
-    done = finished_hashes(plan) or set()
+    try:
+        runs = _runs_by_hash(plan.tracking_uri, plan.experiment, create=False) or {}
+    except Exception as e:  # noqa: BLE001 - the store went away during the sweep: say so, do not crash
+        for msg in errors:
+            print(f"FAILED trial {msg}", file=out)
+        print(f"d2rl-sweep reproduce: error: cannot read MLflow at {plan.tracking_uri!r} after the sweep: {e}",
+              file=err)
+        return EXIT_FAILED_RUNS
+    failed = failed_runs(plan, hashes, runs)
+    done = {h for h in hashes if any(st == "FINISHED" for _, st, _ in runs.get(h, []))}
+    running = [h for h in hashes - done if any(st == "RUNNING" for _, st, _ in runs.get(h, []))]
     unfinished = len(hashes - done)
     print(f"finished: {len(hashes) - unfinished}/{len(hashes)} runs", file=out)
     for name, rid, reason in failed:
         print(f"FAILED run {name} ({rid}): {reason}", file=out)
     for e in errors:
         print(f"FAILED trial {e}", file=out)
+    if running:
+        print(f"{len(running)} run(s) left RUNNING (their trial died or could not write to MLflow): run the same "
+              "command again to resume them from their checkpoints", file=out)
     if plan.refused:
         print(f"refused (cannot run yet): {', '.join(plan.refused)}", file=out)
     if failed or errors or unfinished:

@@ -2,6 +2,9 @@
 
 Metrics are buffered and written in batches at evaluation points (one ``log_batch`` per run),
 right before the checkpoint, so a resumed run never logs a step twice (see ``MLflowSink.open``).
+A config (tag ``config_hash``) keeps one active run however often its process is killed: a fresh
+start or a resume retires its earlier unfinished runs (``retire_unfinished``); FINISHED runs are
+never touched.
 """
 
 from __future__ import annotations
@@ -103,6 +106,10 @@ class MemorySink:
         return [(s, v) for n, v, s in self.metrics[member] if n == name]
 
 
+LOCK_WAITS = 0
+"""How often this process waited for a locked SQLite store (`_retry`): to see contention, e.g. in tests."""
+
+
 def _retry(fn, *args, attempts: int = 8, **kwargs):
     """Call an MLflow client method, retrying while SQLite is locked by another writer.
 
@@ -112,6 +119,7 @@ def _retry(fn, *args, attempts: int = 8, **kwargs):
     import random
     import time
 
+    global LOCK_WAITS
     delay = 0.05
     for i in range(attempts):
         try:
@@ -119,6 +127,7 @@ def _retry(fn, *args, attempts: int = 8, **kwargs):
         except Exception as e:  # noqa: BLE001 - MlflowException wraps sqlalchemy's OperationalError
             if "locked" not in str(e).lower() or i == attempts - 1:
                 raise
+            LOCK_WAITS += 1
             time.sleep(delay * (1 + random.random()))
             delay = min(delay * 2, 2.0)
     return None
@@ -163,6 +172,7 @@ class MLflowSink:
         if run_ids:  # resuming: same runs, and never log a step at or before what is already there
             self.run_ids = list(run_ids)
             for k, rid in enumerate(self.run_ids):
+                self._reclaim(exp_id, rid)
                 hist = self.client.get_metric_history(rid, "eval/return")
                 self.floor[k] = max((m.step for m in hist), default=-1)
                 self.client.set_tag(rid, "resumed", "true")
@@ -172,7 +182,7 @@ class MLflowSink:
         flat = [Param(k, str(v)[:6000]) for k, v in sorted(params.items())]
         for seed in cfg.seeds:
             all_tags = {**run_tags(cfg, seed), **tags, "mlflow.runName": cfg.run_name(seed)}
-            mark_stale(self.client, exp_id, all_tags["config_hash"])
+            retire_unfinished(self.client, exp_id, all_tags["config_hash"])
             run = self.client.create_run(exp_id, run_name=cfg.run_name(seed),
                                          tags={k: str(v) for k, v in all_tags.items()})
             rid = run.info.run_id
@@ -181,6 +191,22 @@ class MLflowSink:
                 self.client.log_batch(rid, params=seed_params[i : i + 90], tags=[RunTag("params_complete", "1")])
             self.run_ids.append(rid)
         return self.run_ids
+
+    def _reclaim(self, exp_id: str, rid: str) -> None:
+        """The checkpoint's run continues: bring it back if it was retired, and retire any other unfinished
+        run of its config (e.g. one that a differently packed attempt created), so one run stays active."""
+        from mlflow.exceptions import MlflowException
+
+        try:
+            run = self.client.get_run(rid)
+        except MlflowException as e:
+            raise RuntimeError(f"the checkpoint names MLflow run {rid}, which {self.uri} does not hold ({e}); "
+                               "remove the checkpoint folder to start this trial over") from None
+        if run.info.lifecycle_stage == "deleted":
+            self.client.restore_run(rid)
+        h = run.data.tags.get("config_hash")
+        if h:
+            retire_unfinished(self.client, exp_id, h, keep=(rid,))
 
     def log(self, member, metrics, step):
         if step <= self.floor.get(member, -1):
@@ -227,35 +253,104 @@ def ensure_experiment(client, uri: str, name: str) -> str:
         return exp.experiment_id
 
 
-def mark_stale(client, exp_id: str, config_hash: str) -> None:
-    """A RUNNING run of this config that we are not resuming belongs to a dead process: mark it KILLED."""
-    stale = client.search_runs([exp_id], filter_string=f"tags.config_hash = '{config_hash}' and "
-                               "attributes.status = 'RUNNING'")
-    for r in stale:
-        client.set_tag(r.info.run_id, "failure_reason", "stale: its process died before the first checkpoint")
-        client.set_terminated(r.info.run_id, status="KILLED")
+def retire_unfinished(client, exp_id: str, config_hash: str, keep: tuple[str, ...] = ()) -> list[str]:
+    """Soft-delete this config's runs that never finished (RUNNING from a killed process, FAILED, KILLED).
+
+    Called when a run of the config starts afresh (``keep`` = ()) or resumes (``keep`` = its run): a config then
+    has one active run, so the active runs of a sweep are exactly its grid, however often it was killed. A
+    FINISHED run is never touched. Retired runs get a ``retired`` tag and stay in the store as deleted runs
+    (``mlflow gc`` purges them). Returns the retired run ids.
+    """
+    out = []
+    for r in client.search_runs([exp_id], filter_string=f"tags.config_hash = '{config_hash}'"):
+        rid, status = r.info.run_id, r.info.status
+        if status == "FINISHED" or rid in keep:
+            continue
+        reason = ("stale: RUNNING, but its process died and no checkpoint continues it" if status == "RUNNING"
+                  else f"an earlier attempt that ended {status}")
+        client.set_tag(rid, "retired", f"{reason}; replaced by a new attempt")
+        if status == "RUNNING":
+            client.set_terminated(rid, status="KILLED")
+        client.delete_run(rid)
+        out.append(rid)
+    return out
+
+
+def prepare_store(uri: str, experiment: str) -> str:
+    """Create the store and the experiment from one process (the sweep's driver) before trials start.
+
+    On a fresh SQLite file, several trials creating MLflow's tables at once race in its schema migrations
+    (alembic "expected to match one row"); afterwards trials only read the schema and write rows.
+    """
+    import logging
+
+    from mlflow.tracking import MlflowClient
+
+    logging.getLogger("mlflow").setLevel(logging.WARNING)
+    try:
+        return ensure_experiment(_RetryingClient(MlflowClient(tracking_uri=uri)), uri, experiment)
+    except Exception as e:  # noqa: BLE001 - a full disk, a read-only file, a server error: say which
+        raise ConfigError(f"cannot create experiment {experiment!r} in the tracking store {uri!r}: {e}") from None
+
+
+PROBE_BYTES = 64 * 1024
+"""Written (then removed) by `probe_writable`: a full filesystem refuses it."""
+
+
+def probe_writable(folder: Path, what: str) -> None:
+    """Create `folder` if needed and write a small file there, so that a read-only, immutable or full filesystem
+    is a clear ConfigError before anything launches, not a crash mid-sweep. Folders created here are removed
+    again when the probe fails."""
+    folder = Path(folder)
+    created = []
+    p = folder
+    while not p.exists() and p != p.parent:
+        created.append(p)
+        p = p.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".d2rl-probe-") as f:
+            f.write(b"\0" * PROBE_BYTES)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as e:
+        for d in created:  # deepest first
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+        raise ConfigError(f"{what} ({str(folder)!r}) is not writable ({e.strerror or e}); free space, fix its "
+                          "permissions or pick another folder") from None
+
+
+def probe_http(uri: str, timeout: float = 3.0) -> None:
+    """GET <uri>/health within `timeout` seconds; ConfigError if the server does not answer.
+
+    MLflow's own client retries a refused connection for minutes; this answers in seconds.
+    """
+    import urllib.request
+
+    try:
+        urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=timeout).close()
+    except Exception as e:  # noqa: BLE001 - refused, timed out, bad status: all mean unreachable
+        raise ConfigError(f"tracking URI {uri!r} is unreachable ({e}); start the server or pass another "
+                          "--tracking-uri (sqlite:///path/mlflow.db or http://host:port)") from None
 
 
 def check_tracking_uri(uri: str) -> None:
     """Fail fast (ConfigError) when the store cannot be reached or written."""
     if uri.startswith("sqlite:///"):
         path = Path(uri[len("sqlite:///"):])
-        parent = path.parent
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.NamedTemporaryFile(dir=parent):
-                pass
-        except OSError as e:
-            raise ConfigError(f"tracking URI {uri!r} is not writable: {e}") from None
+        probe_writable(path.parent, f"tracking URI {uri!r}: its folder")
+        if path.exists():
+            try:
+                with open(path, "r+b"):  # a read-only or immutable database file
+                    pass
+            except OSError as e:
+                raise ConfigError(f"tracking URI {uri!r} is not writable ({e.strerror or e})") from None
         return
     if uri.startswith(("http://", "https://")):
-        import urllib.request
-
-        try:
-            urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=5)
-        except Exception as e:  # noqa: BLE001
-            raise ConfigError(f"tracking URI {uri!r} is unreachable ({e}); start the server or pass another "
-                              "--tracking-uri (sqlite:///path/mlflow.db or http://host:port)") from None
+        probe_http(uri)
         return
     raise ConfigError(f"unsupported tracking URI {uri!r}; valid forms: sqlite:///<path>.db, http://<host>:<port>")
 

@@ -56,7 +56,10 @@ def _atomic_save(obj: Any, path: Path) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     os.close(fd)
     try:
-        torch.save(obj, tmp)
+        with open(tmp, "wb") as f:  # a file object: a full disk raises OSError (ENOSPC), not torch's "unexpected pos"
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -100,7 +103,7 @@ def evaluate(agent: Any, eval_envs: list[list], episodes: int, device: torch.dev
     while (done < np.array(quota)).any():
         x = torch.as_tensor(np.array(obs), device=device)  # [K, P, ...]
         act = agent.act(x[:, 0], explore=False)[:, None] if P == 1 else agent.act(x, explore=False)
-        act = act.cpu().numpy()
+        act = np.nan_to_num(act.cpu().numpy(), nan=0.0)  # a member with NaN weights: keep its simulator valid
         for k in range(K):
             for e, env in enumerate(eval_envs[k]):
                 if done[k, e] >= quota[e]:
@@ -204,6 +207,7 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
             act = np.stack([rng.uniform(-1.0, 1.0, act_dim) for rng in action_rngs]).astype(np.float32)
         else:
             act = agent.act(torch.as_tensor(obs, device=device), explore=True).cpu().numpy()
+            act = np.nan_to_num(act, nan=0.0)  # a FAILED member (NaN weights) keeps its simulator valid
         # ---- step every member's environment ----------------------------------------------
         t1 = tick()
         clock["act"] += t1 - t0
@@ -260,16 +264,19 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
         # ---- evaluate, srank, checkpoint ---------------------------------------------------
         if step // cfg.eval_every > prev // cfg.eval_every or step >= cfg.steps:
             t4 = tick()
+            for k in range(K):  # before evaluation and srank, which a member's NaN weights would break
+                if k not in failed and not _weights_finite(agent, k):
+                    failed[k] = f"non-finite weights at step {step}"
             mean, sd = evaluate(agent, eval_envs, cfg.eval_episodes, device)
-            sr = srank_batch(agent, replay, cfg.srank_samples, srank_rngs)
+            try:
+                sr = srank_batch(agent, replay, cfg.srank_samples, srank_rngs)
+            except torch.linalg.LinAlgError:  # a failed member's NaN features: no srank point for anyone this time
+                sr = {}
             t_eval = tick() - t4
             clock["eval"] += t_eval
             t3 += t_eval  # evaluation is not logging
             for k in range(K):
                 if k in failed:
-                    continue
-                if not _weights_finite(agent, k):
-                    failed[k] = f"non-finite weights at step {step}"
                     continue
                 sink.log(k, {"eval/return": mean[k], "eval/return_std": sd[k],
                              **{n: v[k] for n, v in sr.items()}}, step)

@@ -22,6 +22,7 @@ BAD = [
     (["--obs", "pixels", "--env", "dmc:cartpole-swingup"], "obs 'pixels' needs algo 'curl'"),
     (["--obs", "rgb"], "unknown obs 'rgb'"),
     (["--hp", "learning_rate=3"], "unknown hyperparameter(s) ['learning_rate']"),
+    (["--precision", "fp16"], "unknown precision 'fp16'; valid choices: fp32, bf16"),
     (["--tracking-uri", "ftp://x"], "unsupported tracking URI"),
     (["--tracking-uri", "http://127.0.0.1:9"], "unreachable"),
 ]
