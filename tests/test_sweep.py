@@ -158,3 +158,24 @@ def test_smoke_table_end_to_end_then_skip(tmp_path):
     assert "nothing to run" in second.stdout and "MLflow: 8 finished" in second.stdout
     assert sorted(r.info.run_id for r in client.search_runs([exp.experiment_id])) == ids
     assert not (tmp_path / "mlruns").exists()  # artifacts go beside the store, not into the cwd
+
+    # ---- then plot: Table 3 (srank) and Figure 4 (its curves) from the same runs ----------------
+    from analysis.cli import main as plot_main
+
+    out = tmp_path / "plots"
+    uri = f"sqlite:///{results / 'mlflow.db'}"
+    for artifact in ("table3", "figure4"):
+        assert plot_main(["all", "--profile", "smoke", "--tracking-uri", uri, "--out", str(out),
+                          "--artifact", artifact, "--reps", "50"]) == 0
+    for name in ("table3.md", "table3.tex", "figure4.png", "figure4.pdf", "runs.csv", "CLAIMS.md"):
+        assert (out / name).stat().st_size > 0, name
+    table = (out / "table3.md").read_text()
+    assert "features" in table and "weights" in table
+    ours = table.split("## Paper")[0]  # our runs first; the paper's printed values follow in their own block
+    rows = [line for line in ours.splitlines() if line.startswith(("| Q-network", "| Policy"))]
+    assert len(rows) == 4 and all(any(ch.isdigit() for ch in r.split("|", 3)[-1]) for r in rows), rows
+    import pandas as pd
+
+    df = pd.read_csv(out / "runs.csv")
+    assert set(df["run"]) == set(ids) and set(df["artifact"]) == {"figure4"}
+    assert {"eval/return", "srank/q_features"} <= set(df["metric"])
