@@ -31,7 +31,7 @@ from torch.nn import functional as F
 from d2rl.agents.common import EnsembleQ, MemberNoise, adam, frozen, polyak, trunk_sranks
 from d2rl.augment import center_crop, member_generators, random_crop
 from d2rl.config import HParams, RunConfig
-from d2rl.nets import PackedLinear, make_net, seeded_members
+from d2rl.nets import PackedLinear, make_net, seeded_members, set_precision
 
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 
@@ -91,6 +91,9 @@ class CURLParams(HParams):
     encoder_double_step: bool = True
     """CURL steps the encoder twice after the contrastive loss (encoder_optimizer and cpc_optimizer,
     two Adam states); True reproduces that, False keeps only the optimizer over encoder and W."""
+    precision: str = "fp32"
+    """Convolutions and hidden layers: `fp32` (the paper's) or `bf16` autocast (AMX CPUs and GPUs run them
+    several times faster; weights, heads, losses and Adam stay fp32). A compute choice of ours."""
 
 
 def _delta_orthogonal(w: Tensor) -> None:
@@ -141,6 +144,9 @@ class PixelEncoder(nn.Module):
         self.out_dim = filters * side * side
         self.head = LatentHead(self.out_dim, latent, members, tanh)
 
+    precision = "fp32"
+    """`bf16`: the convolutions run under bfloat16 autocast (set by CURL from its `precision`)."""
+
     def prepare(self, obs: Tensor) -> Tensor:
         """``uint8 [K, B, C, S, S]`` -> the conv input: float in [0, 1], ``[K, B, S, S, C]`` (channels last).
 
@@ -157,12 +163,13 @@ class PixelEncoder(nn.Module):
         is near zero; per-member convolutions keep a packed member identical to a run of its seed.
         """
         out = []
-        for k in range(self.members):
-            h = x[k].permute(0, 3, 1, 2)  # NCHW view of NHWC memory: channels-last, mkldnn's fast layout
-            for i, (wt, bias) in enumerate(zip(self.weights, self.biases)):
-                h = F.conv2d(h, wt[k], bias[k], stride=2 if i == 0 else 1).relu_()
-            out.append(h.permute(0, 2, 3, 1).reshape(h.shape[0], -1))
-        return out[0].unsqueeze(0) if self.members == 1 else torch.stack(out)
+        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"):
+            for k in range(self.members):
+                h = x[k].permute(0, 3, 1, 2)  # NCHW view of NHWC memory: channels-last, mkldnn's fast layout
+                for i, (wt, bias) in enumerate(zip(self.weights, self.biases)):
+                    h = F.conv2d(h, wt[k], bias[k], stride=2 if i == 0 else 1).relu_()
+                out.append(h.permute(0, 2, 3, 1).reshape(h.shape[0], -1))
+        return (out[0].unsqueeze(0) if self.members == 1 else torch.stack(out)).float()
 
     def forward(self, x: Tensor) -> Tensor:
         return self.head(self.conv(x))
@@ -245,6 +252,11 @@ class CURL:
         self.enc_opt = adam(self.encoder.parameters(), hp.lr_encoder, betas) if hp.encoder_double_step else None
         self.noise = MemberNoise(self.seeds)
         self.crops = member_generators(self.seeds, salt=11)
+        for net in self.modules().values():
+            set_precision(net, hp.precision)
+            for enc in net.modules():
+                if isinstance(enc, PixelEncoder):
+                    enc.precision = hp.precision
         self.n_updates = 0
         zeros = torch.zeros(self.K, device=self.device)
         self._last_actor = {"loss/policy": zeros, "loss/alpha": zeros, "entropy": zeros}
