@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import statistics
+import sys
 import time
 
 import numpy as np
@@ -26,6 +28,8 @@ from d2rl.replay_pixels import FrameReplay
 
 OBS = (9, 100, 100)
 GB = 1e9
+LIMIT_GB = 3.5
+"""The issue's bound on one member's replay of 100,000 transitions."""
 
 
 def median_time(fn, repeats: int) -> float:
@@ -51,7 +55,8 @@ def bench_memory(capacity: int) -> None:
     print(f"{'part':<16} {'bytes/transition':>17} {'total GB':>9}")
     for name, n in parts.items():
         print(f"{name:<16} {n / capacity:>17,.1f} {n / GB:>9.3f}")
-    print(f"{'all':<16} {total / capacity:>17,.1f} {total / GB:>9.3f}   (limit 3.5 GB per member)")
+    verdict = "within" if total <= LIMIT_GB * GB else "OVER"
+    print(f"{'all':<16} {total / capacity:>17,.1f} {total / GB:>9.3f}   ({verdict} the {LIMIT_GB} GB limit per member)")
     naive = 2 * np.prod(OBS)  # obs and next_obs stacks, uint8
     print(f"storing both stacks would take {naive:,} bytes/transition, {naive * capacity / GB:.2f} GB")
     del rb
@@ -79,24 +84,30 @@ def bench_updates(batches: list[int], repeats: int, members: int) -> None:
                 print(f"{arch + str(depth):<8} {width:>5} {batch:>5} {dt:>9.3f} {1 / dt:>9.2f}", flush=True)
 
 
-def bench_render(specs: list[str], steps: int, repeats: int) -> None:
-    """Random-action steps per second of pixel envs (fast render quality): one render per agent step."""
-    print("\n## Pixel environments, render quality 'fast', 100x100, frame stack 3")
-    print(f"{'env':<24} {'repeat':>6} {'frames/s':>9} {'physics steps/s':>16}")
+def bench_render(specs: list[str], qualities: list[str], steps: int, repeats: int) -> None:
+    """Random-action steps per second of pixel envs: one 100x100 render per agent step, R physics steps.
+
+    Both render qualities, to show what the choice is worth: 'fast' (no shadows, no multisampling:
+    what every training run uses and records as ``env.env_render_quality``) and 'paper' (dm_control's
+    defaults).
+    """
+    print("\n## Pixel environments, 100x100, frame stack 3, random actions")
+    print(f"{'env':<24} {'quality':<8} {'repeat':>6} {'frames/s':>9} {'physics steps/s':>16}")
     for spec in specs:
-        env = envs.make(spec, seed=0, obs="pixels", render_quality="fast")
-        repeat = envs.describe(spec, "pixels")["env_action_repeat"]
-        env.reset(seed=0)
+        for quality in qualities:
+            env = envs.make(spec, seed=0, obs="pixels", render_quality=quality)
+            repeat = envs.describe(spec, "pixels")["env_action_repeat"]
+            env.reset(seed=0)
 
-        def run(env=env):
-            for _ in range(steps):
-                _, _, term, trunc, _ = env.step(env.action_space.sample())
-                if term or trunc:
-                    env.reset()
+            def run(env=env):
+                for _ in range(steps):
+                    _, _, term, trunc, _ = env.step(env.action_space.sample())
+                    if term or trunc:
+                        env.reset()
 
-        dt = median_time(run, repeats) / steps
-        print(f"{spec:<24} {repeat:>6} {1 / dt:>9.0f} {repeat / dt:>16.0f}", flush=True)
-        env.close()
+            dt = median_time(run, repeats) / steps
+            print(f"{spec:<24} {quality:<8} {repeat:>6} {1 / dt:>9.0f} {repeat / dt:>16.0f}", flush=True)
+            env.close()
 
 
 def main() -> None:
@@ -108,18 +119,24 @@ def main() -> None:
     p.add_argument("--members", type=int, default=1)
     p.add_argument("--capacity", type=int, default=100_000)
     p.add_argument("--render-steps", type=int, default=200)
+    p.add_argument("--qualities", default="fast,paper", help="render qualities to time")
     a = p.parse_args()
     if a.threads:
         torch.set_num_threads(a.threads)
     parts = a.only or ["memory", "updates", "render"]
+    print(f"{time.strftime('%Y-%m-%d %H:%M %Z')}  {shlex.join(sys.orig_argv)}")
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s), {os.cpu_count()} CPUs, "
+          f"nice {os.nice(0)}, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     t0 = time.perf_counter()
     if "memory" in parts:
         bench_memory(a.capacity)
     if "render" in parts:
-        bench_render(["dmc:cartpole-swingup", "dmc:cheetah-run"], a.render_steps, a.repeats)
+        bench_render(["dmc:cartpole-swingup", "dmc:cheetah-run"], a.qualities.split(","), a.render_steps,
+                     a.repeats)
     if "updates" in parts:
         bench_updates([int(x) for x in a.batches.split(",")], a.repeats, a.members)
-    print(f"\n(total {time.perf_counter() - t0:.0f} s)")
+    print(f"\n(total {time.perf_counter() - t0:.0f} s; load average at the end "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())})")
 
 
 if __name__ == "__main__":

@@ -86,9 +86,12 @@ profiles:
     score_steps: [100000, 500000]
   quick:
     note: >-
-      Pipeline check at reduced scale, not a reproduction: 72 members; SAC ~1.2k updates each; CURL's
-      conv encoder costs ~13 ms per sample per update on these CPUs, so CURL gets only the last 100
-      steps of learning (start_steps 1500) at batch 16. About 30 min at --max-concurrent 1.
+      Pipeline check at reduced scale, not a reproduction: 72 members (2 seeds), 1,600 env steps each
+      (after action repeat). SAC makes 1,200 updates per member. CURL acts at random for its first
+      1,200 env steps, then learns for 400 env steps = 400 / R updates at batch 16 (R = action repeat:
+      50 on cartpole-swingup, 100 on reacher-easy, cheetah-run, ball_in_cup-catch, 200 on finger-spin,
+      walker-walk): its conv encoder costs ~13 ms per sample per update on these CPUs. The 800-step
+      score is before any CURL update. About 26 min at --max-concurrent 1 (d2rl-sweep --dry-run).
     steps: 1600
     seeds: [0, 1]
     width: 64
@@ -97,9 +100,9 @@ profiles:
     start_steps: 400
     score_steps: [800, 1600]
     hp:
-      curl: {batch_size: 16, start_steps: 1500}
+      curl: {batch_size: 16, start_steps: 1200}
   smoke:
-    note: "plumbing only (about 2-3 min: 36 trials, pixel evaluation renders dominate): one evaluation at the end; CURL makes 20 updates at batch 8"
+    note: "plumbing only (about 2-3 min: 36 trials, pixel evaluation renders dominate): one evaluation at the end; CURL learns for its last 60 env steps, 60 / R updates at batch 8 (8 on cartpole-swingup, 15 at R 4, 30 at R 2)"
     steps: 300
     seeds: [0]
     width: 32
@@ -108,7 +111,7 @@ profiles:
     start_steps: 200
     score_steps: [300]
     hp:
-      curl: {batch_size: 8, start_steps: 280}
+      curl: {batch_size: 8, start_steps: 240}
 notes:
   - "Pixels: 100x100 renders cropped to 84x84, frame stack 3, action repeat per the paper's CURL table (2 finger-spin, walker-walk; 8 cartpole-swingup; 4 otherwise): the env family default, so action_repeat stays 0 here."
   - "Steps count environment steps (after action repeat), as the paper's '100K step score' does."

@@ -7,6 +7,9 @@ a minute on two shared cores.
 from __future__ import annotations
 
 import copy
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -71,6 +74,16 @@ def test_pixel_env_stack_shape():
     nxt, *_ = env.step(env.action_space.sample())
     assert np.array_equal(nxt[:6], obs[3:])  # newest frame last: the stack shifts by one frame
     env.close()
+
+
+def test_headless_rendering_needs_no_user_setting():
+    """The project picks MUJOCO_GL=egl itself: a fresh interpreter without it renders a pixel stack."""
+    code = ("import os; from d2rl import envs; e = envs.make('dmc:cartpole-swingup', 0, obs='pixels'); "
+            "o, _ = e.reset(); print(os.environ['MUJOCO_GL'], o.shape, o.dtype, int(o.max()) > 0)")
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[0].strip() == "egl (9, 100, 100) uint8 True"
 
 
 # ---- encoder and contrastive loss ------------------------------------------------------------------
@@ -227,4 +240,7 @@ def test_curl_d2rl_smoke_run(tmp_path):
     assert (tmp_path / "checkpoint.pt").exists()
     logged = {name for rows in sink.metrics.values() for name, _, _ in rows}
     assert {"eval/return", "loss/curl", "loss/q", "loss/policy", "srank/q_features"} <= logged
+    # budgets count env steps: 400 steps at repeat 8 are 50 decisions, updates after step 100
+    assert sink.params["env.env_action_repeat"] == 8 and [s for s, _ in sink.curve(0)] == [200, 400]
+    assert sink.params["env.env_render_quality"] == "fast"  # the render quality is recorded in every run
     assert sink.status[0][0] == "FINISHED"
