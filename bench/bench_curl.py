@@ -62,9 +62,9 @@ def bench_memory(capacity: int) -> None:
     del rb
 
 
-def bench_updates(batches: list[int], repeats: int, members: int) -> None:
+def bench_updates(batches: list[int], repeats: int, members: int, precision: str = "fp32") -> None:
     """CURL updates per second (and per member) for the paper's widths and both architectures."""
-    print(f"\n## CURL updates per second, {members} member(s), {torch.get_num_threads()} thread(s), "
+    print(f"\n## CURL updates per second, {precision}, {members} member(s), {torch.get_num_threads()} thread(s), "
           f"load average {os.getloadavg()[0]:.1f}")
     print(f"{'arch':<8} {'width':>5} {'batch':>5} {'s/update':>9} {'updates/s':>9}")
     gen = torch.Generator().manual_seed(0)
@@ -77,7 +77,7 @@ def bench_updates(batches: list[int], repeats: int, members: int) -> None:
             for width in (1024, 256):
                 cfg = RunConfig(algo="curl", obs="pixels", env="dmc:cartpole-swingup", policy_arch=arch,
                                 policy_depth=depth, q_arch=arch, q_depth=depth, policy_width=width, q_width=width,
-                                seeds=tuple(range(members)), hp=(("batch_size", batch),))
+                                seeds=tuple(range(members)), hp=(("batch_size", batch), ("precision", precision)))
                 agent = CURL(cfg, OBS, act_dim=1)
                 # two updates per timing: one with and one without the actor and target updates
                 dt = median_time(lambda a=agent, b=b: (a.update(b), a.update(b)), repeats) / 2
@@ -120,6 +120,7 @@ def main() -> None:
     p.add_argument("--capacity", type=int, default=100_000)
     p.add_argument("--render-steps", type=int, default=200)
     p.add_argument("--qualities", default="fast,paper", help="render qualities to time")
+    p.add_argument("--precision", default="fp32", choices=("fp32", "bf16"), help="CURL update precision")
     a = p.parse_args()
     if a.threads:
         torch.set_num_threads(a.threads)
@@ -134,7 +135,7 @@ def main() -> None:
         bench_render(["dmc:cartpole-swingup", "dmc:cheetah-run"], a.qualities.split(","), a.render_steps,
                      a.repeats)
     if "updates" in parts:
-        bench_updates([int(x) for x in a.batches.split(",")], a.repeats, a.members)
+        bench_updates([int(x) for x in a.batches.split(",")], a.repeats, a.members, a.precision)
     print(f"\n(total {time.perf_counter() - t0:.0f} s; load average at the end "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())})")
 
