@@ -168,7 +168,7 @@ def main() -> None:
     finally:
         agents.make = make_agent
     wall_train = time.perf_counter() - t0
-    load_end = os.getloadavg()
+    load_end, nice_end = os.getloadavg(), os.nice(0)  # others may renice a long run
 
     K = len(cfg.seeds)
     curves = [sink.curve(k, "eval/return") for k in range(K)]
@@ -232,7 +232,8 @@ def main() -> None:
         f"| wall time | training {wall_train / 60:.1f} min (act {timing['perf/time_act']:.0f} s, env "
         f"{timing['perf/time_env']:.0f} s, update {timing['perf/time_update']:.0f} s, eval "
         f"{timing['perf/time_eval']:.0f} s); random baseline {wall_random:.0f} s |",
-        f"| machine | {os.cpu_count()} CPUs, torch threads {torch.get_num_threads()}, nice {niceness}, "
+        f"| machine | {os.cpu_count()} CPUs, torch threads {torch.get_num_threads()}, "
+        f"nice {niceness} at start, {nice_end} at end, "
         f"load average {load_start[0]:.2f} at start, {load_end[0]:.2f} at end |",
         f"| versions | Python {platform.python_version()}, {versions()} |",
         "",
