@@ -88,9 +88,9 @@ profiles:
     note: >-
       Pipeline check at reduced scale, not a reproduction: 72 members (2 seeds), 1,600 env steps each
       (after action repeat). SAC makes 1,200 updates per member. CURL acts at random for its first
-      1,200 env steps, then learns for 400 env steps = 400 / R updates at batch 16 (R = action repeat:
-      50 on cartpole-swingup, 100 on reacher-easy, cheetah-run, ball_in_cup-catch, 200 on finger-spin,
-      walker-walk): its conv encoder costs ~13 ms per sample per update on these CPUs. The 800-step
+      1,200 env steps, then learns for 400 env steps = 400 / R updates at batch 16, R the action repeat (50 updates
+      on cartpole-swingup, R 8; 100 on reacher-easy, cheetah-run, ball_in_cup-catch, R 4; 200 on
+      finger-spin, walker-walk, R 2): its conv encoder costs ~13 ms per sample per update on these CPUs. The 800-step
       score is before any CURL update. About 26 min at --max-concurrent 1 (d2rl-sweep --dry-run).
     steps: 1600
     seeds: [0, 1]
