@@ -7,6 +7,7 @@ the floor. The update's median wall time over the floor is the efficiency ratio.
     python bench/bench_update.py                 # HalfCheetah-v5 shapes, width 256, batch 256
     python bench/bench_update.py --threads 1 2   # also compare intra-op thread counts
     python bench/bench_update.py --precision fp32 bf16
+    python bench/bench_update.py --profile       # where one mlp-2 update spends its time (torch.profiler)
 """
 
 from __future__ import annotations
@@ -102,6 +103,26 @@ def measure(arch: str, depth: int, members: int, width: int, bsize: int, repeats
             "matmuls": sum(rec.calls.values())}
 
 
+def profile_update(arch: str, depth: int, width: int, bsize: int, precision: str, updates: int = 20) -> None:
+    """Print torch.profiler's self-time table for ``updates`` updates, and the share spent in matmuls."""
+    from torch.profiler import ProfilerActivity, profile
+
+    agent = make_agent(arch, depth, 1, width, precision)
+    b = batch(1, bsize)
+    for _ in range(5):
+        agent.update(b)
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(updates):
+            agent.update(b)
+    events = prof.key_averages()
+    total = sum(e.self_cpu_time_total for e in events)
+    names = {f"aten::{op}" for op in ("mm", "bmm", "addmm", "baddbmm")}
+    mm = sum(e.self_cpu_time_total for e in events if e.key in names)
+    print(events.table(sort_by="self_cpu_time_total", row_limit=15))
+    print(f"{arch}-{depth} {precision}: matmuls {mm / total:.0%} of the profiled self time, "
+          f"{total / updates / 1e3:.2f} ms per update under the profiler")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--width", type=int, default=256)
@@ -110,7 +131,13 @@ def main() -> None:
     p.add_argument("--threads", type=int, nargs="+", default=[torch.get_num_threads()])
     p.add_argument("--precision", nargs="+", default=["fp32"], choices=["fp32", "bf16"],
                    help="bf16: hidden layers under bfloat16 autocast; its floor uses bf16 matmul rates")
+    p.add_argument("--profile", action="store_true", help="profile one mlp-2 update instead")
     a = p.parse_args()
+    if a.profile:
+        torch.set_num_threads(a.threads[0])
+        for precision in a.precision:
+            profile_update("mlp", 2, a.width, a.batch, precision)
+        return
     configs = [("mlp", 2, 1), ("d2rl", 4, 1), ("mlp", 4, 1), ("mlp", 2, 5), ("d2rl", 4, 5)]
     for threads, precision in [(t, pr) for pr in a.precision for t in a.threads]:
         torch.set_num_threads(threads)
