@@ -36,6 +36,9 @@ from d2rl.config import RunConfig
 from d2rl.tracking import MemorySink, versions
 from d2rl.train import eval_seed, evaluate, train
 
+MARGIN = 100.0
+"""The last evaluation must also beat the random mean by this much (DM Control returns lie in [0, 1000])."""
+
 
 class RandomPolicy:
     """Uniform actions in [-1, 1], one seeded stream per member: the baseline the issue asks to beat."""
@@ -195,7 +198,8 @@ def main() -> None:
     agent = built["agent"]
     final = np.array([c[-1][1] for c in curves])
     best = np.array([max(v for _, v in c) for c in curves])
-    beats = bool(final.mean() > 2 * r_mean and final.mean() > r_mean + r_sd)
+    # Also a fixed margin: on a task where random scores ~0 (finger-spin), "2x random" alone means nothing.
+    beats = bool(final.mean() > 2 * r_mean and final.mean() > r_mean + r_sd and final.mean() - r_mean >= MARGIN)
     timing = summary[0]["time"]
     md = [
         "# CURL from pixels: a short learning run against a random policy",
@@ -252,9 +256,10 @@ def main() -> None:
         f"- CURL at the last evaluation ({points[-1]:,} env steps): **{final.mean():.1f}**"
         + (f" (seeds: {', '.join(f'{v:.1f}' for v in final)})" if K > 1 else "")
         + f"; best evaluation {best.mean():.1f}",
-        f"- last evaluation / random mean: {final.mean() / r_mean:.2f}x; "
+        f"- last evaluation / random mean: {final.mean() / max(r_mean, 1e-9):.2f}x; "
         f"above random mean + SD ({r_mean + r_sd:.1f}): {'yes' if final.mean() > r_mean + r_sd else 'no'}",
-        f"- criterion (more than 2x the random mean and outside its SD): **{'met' if beats else 'not met'}**",
+        f"- criterion (more than 2x the random mean, outside its SD, and at least {MARGIN:.0f} above it, a tenth of"
+        f" DM Control's maximum return of 1000): **{'met' if beats else 'not met'}**",
         "",
         "Files: `curve.csv` (the table above), `train_episodes.csv` (every training episode's return).",
         "",
