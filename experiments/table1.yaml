@@ -91,7 +91,8 @@ profiles:
       1,200 env steps, then learns for 400 env steps = 400 / R updates at batch 16, R the action repeat (50 updates
       on cartpole-swingup, R 8; 100 on reacher-easy, cheetah-run, ball_in_cup-catch, R 4; 200 on
       finger-spin, walker-walk, R 2): its conv encoder costs ~13 ms per sample per update on these CPUs. The 800-step
-      score is before any CURL update. About 26 min at --max-concurrent 1 (d2rl-sweep --dry-run).
+      score is before any CURL update. About 26 min at --max-concurrent 1 (d2rl-sweep --dry-run); measured
+      28.6 min on 2026-12-14 (results/quick/table1-sweep.log).
     steps: 1600
     seeds: [0, 1]
     width: 64
