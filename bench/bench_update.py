@@ -116,7 +116,7 @@ def profile_update(arch: str, depth: int, width: int, bsize: int, precision: str
             agent.update(b)
     events = prof.key_averages()
     total = sum(e.self_cpu_time_total for e in events)
-    names = {f"aten::{op}" for op in ("mm", "bmm", "addmm", "baddbmm")}
+    names = {op.name() for op in MATMULS}  # the ops the floor counts, as the profiler names them
     mm = sum(e.self_cpu_time_total for e in events if e.key in names)
     print(events.table(sort_by="self_cpu_time_total", row_limit=15))
     print(f"{arch}-{depth} {precision}: matmuls {mm / total:.0%} of the profiled self time, "
