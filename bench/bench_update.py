@@ -8,12 +8,17 @@ the floor. The update's median wall time over the floor is the efficiency ratio.
     python bench/bench_update.py --threads 1 2   # also compare intra-op thread counts
     python bench/bench_update.py --precision fp32 bf16
     python bench/bench_update.py --profile       # where one mlp-2 update spends its time (torch.profiler)
+    python bench/bench_update.py --glibc-default # without d2rl.runtime.keep_freed_memory (compare the faults)
+
+Training calls `d2rl.runtime.configure()`, which keeps freed memory in the heap; so does this script
+unless `--glibc-default`. The `faults` column is minor page faults per update.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import time
 from collections import Counter
@@ -21,6 +26,7 @@ from collections import Counter
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
+from d2rl import runtime
 from d2rl.agents import make
 from d2rl.config import RunConfig
 
@@ -93,14 +99,37 @@ def measure(arch: str, depth: int, members: int, width: int, bsize: int, repeats
     total_flops = sum(flops(a, bb) * n for (_, a, bb, *_), n in rec.calls.items())
     floor = sum(time_matmul(a, bb, ca, cb, dt, repeats) * n for (_, a, bb, ca, cb, dt), n in rec.calls.items())
     times = []
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     for _ in range(repeats):
         t = time.perf_counter()
         agent.update(b)
         times.append(time.perf_counter() - t)
+    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / repeats
     t_update = statistics.median(times)
     return {"config": f"{arch}-{depth} x{members}", "gflop": total_flops / 1e9, "rate": total_flops / floor / 1e9,
             "floor_ms": floor * 1e3, "update_ms": t_update * 1e3, "ratio": t_update / floor,
-            "matmuls": sum(rec.calls.values())}
+            "matmuls": sum(rec.calls.values()), "faults": faults}
+
+
+def interleaved_ratio(a: tuple, b: tuple, width: int, bsize: int, repeats: int, precision: str) -> float:
+    """Median over rounds of t(update of a) / t(update of b), the two run back to back in each round.
+
+    Load on a shared machine drifts within seconds; pairing the updates cancels most of that drift.
+    """
+    agents = [make_agent(*cfg, width, precision) for cfg in (a, b)]
+    batches = [batch(cfg[2], bsize) for cfg in (a, b)]
+    for _ in range(5):
+        for ag, bt in zip(agents, batches):
+            ag.update(bt)
+    ratios = []
+    for _ in range(repeats):
+        ts = []
+        for ag, bt in zip(agents, batches):
+            t = time.perf_counter()
+            ag.update(bt)
+            ts.append(time.perf_counter() - t)
+        ratios.append(ts[0] / ts[1])
+    return statistics.median(ratios)
 
 
 def profile_update(arch: str, depth: int, width: int, bsize: int, precision: str, updates: int = 20) -> None:
@@ -132,7 +161,9 @@ def main() -> None:
     p.add_argument("--precision", nargs="+", default=["fp32"], choices=["fp32", "bf16"],
                    help="bf16: hidden layers under bfloat16 autocast; its floor uses bf16 matmul rates")
     p.add_argument("--profile", action="store_true", help="profile one mlp-2 update instead")
+    p.add_argument("--glibc-default", action="store_true", help="leave glibc's allocator thresholds as they are")
     a = p.parse_args()
+    kept = False if a.glibc_default else runtime.keep_freed_memory()
     if a.profile:
         torch.set_num_threads(a.threads[0])
         for precision in a.precision:
@@ -143,17 +174,19 @@ def main() -> None:
         torch.set_num_threads(threads)
         print(f"\nSAC update, HalfCheetah-v5 shapes (obs {OBS}, act {ACT}), width {a.width}, batch {a.batch}, "
               f"{precision}, {threads} intra-op thread(s), torch {torch.__version__}, "
-              f"load {os.getloadavg()[0]:.2f}")
-        print(f"{'config':<14}{'GFLOP':>8}{'GFLOP/s':>9}{'floor ms':>10}{'update ms':>11}{'ratio':>7}{'matmuls':>9}")
+              f"load {os.getloadavg()[0]:.2f}, freed memory kept: {kept}")
+        print(f"{'config':<14}{'GFLOP':>8}{'GFLOP/s':>9}{'floor ms':>10}{'update ms':>11}{'ratio':>7}{'matmuls':>9}"
+              f"{'faults':>8}")
         rows = {}
         for arch, depth, k in configs:
             r = measure(arch, depth, k, a.width, a.batch, a.repeats, precision)
             rows[r["config"]] = r
             print(f"{r['config']:<14}{r['gflop']:>8.3f}{r['rate']:>9.1f}{r['floor_ms']:>10.2f}"
-                  f"{r['update_ms']:>11.2f}{r['ratio']:>7.2f}{r['matmuls']:>9}")
+                  f"{r['update_ms']:>11.2f}{r['ratio']:>7.2f}{r['matmuls']:>9}{r['faults']:>8.0f}")
         d, m = rows["d2rl-4 x1"], rows["mlp-4 x1"]
-        print(f"d2rl-4 / mlp-4 update time: {d['update_ms'] / m['update_ms']:.3f} "
-              f"(FLOP ratio {d['gflop'] / m['gflop']:.3f})")
+        print(f"d2rl-4 / mlp-4 update time: {d['update_ms'] / m['update_ms']:.3f} from the table, "
+              f"{interleaved_ratio(('d2rl', 4, 1), ('mlp', 4, 1), a.width, a.batch, 2 * a.repeats, precision):.3f} "
+              f"interleaved (median of {2 * a.repeats} paired updates); FLOP ratio {d['gflop'] / m['gflop']:.3f}")
         p5 = rows["mlp-2 x5"]
         print(f"5 packed mlp-2 seeds per update: {p5['update_ms']:.2f} ms = "
               f"{p5['update_ms'] / rows['mlp-2 x1']['update_ms']:.2f}x one seed")

@@ -8,7 +8,7 @@ reaches every algorithm at once.
 Architectures (``../shared/specs/paper-matrix.md``):
 - ``mlp``    L hidden Linear+ReLU layers of width W, then a linear head.
 - ``d2rl``   like ``mlp``, but hidden layer k >= 2 sees ``concat(h_{k-1}, x)``; the head sees h_L.
-             Computed as ``W_h h + W_x x`` with the x-parts of all layers in one product: the same
+             Computed as ``h W_h + x W_x``, the concatenated weight's two row blocks: the same
              function and the same parameter count as the paper's concatenation form.
 - ``resnet`` same widths as ``mlp``; layer k >= 2 adds its input: ``h_k = relu(W_k h + b_k) + h``.
 """
@@ -90,8 +90,9 @@ class Trunk(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         x, restore = self._packed(x)
-        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"):
-            h = self.features(x)
+        bf16 = self.precision == "bf16"
+        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=bf16):
+            h = self.features(x.to(torch.bfloat16) if bf16 else x)  # cast once: D2RL reads x at every layer
         return restore(self.head(h.float()))
 
     def packed_features(self, x: Tensor) -> Tensor:
@@ -108,7 +109,7 @@ class MLP(Trunk):
 
     def features(self, x: Tensor) -> Tensor:
         for layer in self.layers:
-            x = torch.relu(layer(x))
+            x = torch.relu_(layer(x))  # in place: the affine map's backward does not need its output
         return x
 
     def penultimate_weight(self, member: int) -> Tensor:
@@ -119,31 +120,30 @@ class MLP(Trunk):
 class D2RL(Trunk):
     """Dense input connections (Sinha et al. 2020, Sec. 4.2 and the appendix listing).
 
-    ``skip`` holds the x-rows of layers 2..L side by side (and their biases): one product gives
-    every layer's input term, so dense connections cost their FLOPs and no concatenation.
+    Hidden layer k >= 2 is the paper's ``relu(W_k [h; x] + b_k)`` with ``W_k`` kept as its two row
+    blocks: ``relu(h W_h + (x W_x + b))``. That is the same function and parameter count without the
+    concatenation, and the x-term is the accumulator the h-product adds into (one ``baddbmm`` each).
+    One product for the x-terms of all layers, split afterwards, measured slower: the split's strided
+    copies and its backward's concatenation cost more than the separate skinny products.
     """
 
     def __init__(self, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1):
         super().__init__(in_dim, out_dim, depth, width, members)
         self.first = PackedLinear(in_dim, width, members)
         fan_in = width + in_dim  # fan-in of the concatenated layer [h; x]
-        n = depth - 1
-        self.skip = PackedLinear(in_dim, n * width, members, fan_in=fan_in) if n else None
-        self.hidden = nn.ParameterList(_uniform((members, width, width), fan_in) for _ in range(n))
+        self.hidden = nn.ParameterList(_uniform((members, width, width), fan_in) for _ in range(depth - 1))
+        self.skip = nn.ModuleList(PackedLinear(in_dim, width, members, fan_in=fan_in) for _ in range(depth - 1))
 
     def features(self, x: Tensor) -> Tensor:
-        h = torch.relu(self.first(x))
-        if self.skip is None:
-            return h
-        for w_h, s in zip(self.hidden, self.skip(x).split(self.width, dim=-1)):
-            h = torch.relu(torch.baddbmm(s, h, w_h))
+        h = torch.relu_(self.first(x))
+        for w_h, skip in zip(self.hidden, self.skip):
+            h = torch.relu_(torch.baddbmm(skip(x), h, w_h))
         return h
 
     def layer_weight(self, layer: int, member: int) -> Tensor:
         """Weight of hidden layer ``layer`` (2..L) in concatenation form: rows ``[h; x]``."""
         j = layer - 2
-        w_x = self.skip.weight[member][:, j * self.width : (j + 1) * self.width]
-        return torch.cat([self.hidden[j][member], w_x], dim=0)
+        return torch.cat([self.hidden[j][member], self.skip[j].weight[member]], dim=0)
 
     def penultimate_weight(self, member: int) -> Tensor:
         if self.depth == 1:
@@ -161,9 +161,9 @@ class ResNet(Trunk):
         self.layers = nn.ModuleList(PackedLinear(a, b, members) for a, b in zip(dims[:-1], dims[1:]))
 
     def features(self, x: Tensor) -> Tensor:
-        h = torch.relu(self.layers[0](x))
+        h = torch.relu_(self.layers[0](x))
         for layer in self.layers[1:]:
-            h = torch.relu(layer(h)) + h
+            h = torch.relu_(layer(h)) + h
         return h
 
     def penultimate_weight(self, member: int) -> Tensor:

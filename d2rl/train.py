@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from d2rl import agents, envs
+from d2rl import agents, envs, runtime
 from d2rl.config import RunConfig, validate
 from d2rl.tracking import Sink, run_tags, write_json
 
@@ -125,7 +125,7 @@ def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: b
           progress: bool = True, tags: dict[str, str] | None = None) -> list[dict]:
     """Train every member of ``cfg.seeds``; return one summary per member."""
     validate(cfg)
-    torch.set_num_threads(int(os.environ.get("D2RL_THREADS", torch.get_num_threads())))
+    runtime.configure()
     K, seeds = len(cfg.seeds), list(cfg.seeds)
     hp = agents.hp_class(cfg.algo).resolve(cfg.hp_dict)
     make_env = lambda s: envs.make(cfg.env, seed=s, obs=cfg.obs, action_repeat=cfg.action_repeat)

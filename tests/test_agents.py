@@ -100,3 +100,42 @@ def test_sac_log_std_is_clamped():
         actor.net.head.bias[..., ACT:] = 50.0
     a, logp = actor.sample(torch.randn(1, 4, OBS), torch.zeros(1, 4, ACT))
     assert torch.isfinite(logp).all() and (LOG_STD_MIN, LOG_STD_MAX) == (-5.0, 2.0)
+
+
+def test_flat_adam_matches_torch_adam_over_separate_tensors():
+    from d2rl.agents.common import FlatAdam
+
+    torch.manual_seed(0)
+    ref = [torch.randn(3, 4, requires_grad=True), torch.randn(5, requires_grad=True)]
+    mine = [t.detach().clone().requires_grad_(True) for t in ref]
+    ref_opt = torch.optim.Adam(ref, lr=1e-2, fused=True)
+    opt = FlatAdam(mine, lr=1e-2)
+    assert all(p.data.data_ptr() != q.data_ptr() for p, q in zip(mine, ref))
+    for step in range(4):
+        x = torch.randn(4)
+        for ps, o in ((ref, ref_opt), (mine, opt)):
+            o.zero_grad()
+            ((ps[0] @ x).pow(2).sum() + ps[1].sin().sum()).backward()
+            o.step()
+        for p, q in zip(mine, ref):
+            torch.testing.assert_close(p, q, rtol=1e-6, atol=1e-7)
+    # every parameter and gradient is a view into the two buffers, and stays one after steps
+    flat = opt.flat.detach()
+    assert mine[0].data_ptr() == flat.data_ptr() and mine[1].data_ptr() == flat[12:].data_ptr()
+    assert mine[1].grad.data_ptr() == opt.flat.grad[12:].data_ptr()
+    opt.zero_grad()
+    assert float(opt.flat.grad.abs().sum()) == 0.0
+
+
+def test_sac_policy_step_leaves_the_critic_gradients_alone():
+    """The actor's backward runs through Q but must not compute (or add to) Q's weight gradients."""
+    cfg = RunConfig(algo="sac", seeds=(0,), policy_width=8, q_width=8)
+    a = make(cfg, (OBS,), ACT)
+    b = batch(1)
+    grads = []
+    step = a.q_opt.step
+    a.q_opt.step = lambda: (grads.append(a.q_opt.flat.grad.clone()), step())
+    a.update(b)
+    assert float(grads[0].abs().sum()) > 0
+    torch.testing.assert_close(a.q_opt.flat.grad, grads[0], rtol=0, atol=0)
+    assert float(a.pi_opt.flat.grad.abs().sum()) > 0 and float(a.log_alpha.grad.abs().sum()) > 0

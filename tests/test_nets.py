@@ -64,17 +64,16 @@ def test_d2rl_layers_after_the_first_receive_the_input(depth):
     net = make_net("d2rl", IN, OUT, depth, W)
     x1, x2 = torch.randn(1, 4, IN), torch.randn(1, 4, IN)
     h = torch.relu(net.first(x1))
-    s1, s2 = net.skip(x1).split(W, -1), net.skip(x2).split(W, -1)
-    for j, w_h in enumerate(net.hidden):
-        a = torch.baddbmm(s1[j], h, w_h)
-        b = torch.baddbmm(s2[j], h, w_h)
+    for j, (w_h, skip) in enumerate(zip(net.hidden, net.skip)):
+        a = torch.baddbmm(skip(x1), h, w_h)
+        b = torch.baddbmm(skip(x2), h, w_h)
         assert not torch.allclose(a, b), f"layer {j + 2} ignores the network input"
-    # and the fused form equals the paper's explicit concatenation
+    # and the split form equals the paper's explicit concatenation
     x = torch.randn(1, 6, IN)
     h = torch.relu(net.first(x))
     for layer in range(2, depth + 1):
         w = net.layer_weight(layer, 0)
-        bias = net.skip.bias[0, 0, (layer - 2) * W : (layer - 1) * W]
+        bias = net.skip[layer - 2].bias[0, 0]
         h = torch.relu(torch.cat([h, x], -1) @ w + bias)
     torch.testing.assert_close(h, net.features(x), rtol=1e-5, atol=1e-6)
 

@@ -99,6 +99,67 @@ def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
     torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)
 
 
+@torch.no_grad()
+def flatten_(params: list[Tensor]) -> Tensor:
+    """Move ``params`` into one contiguous buffer, in place: each becomes a view of it. Returns the buffer.
+
+    One buffer turns per-tensor loops (Adam, Polyak averaging, zeroing gradients) into one kernel each,
+    which at SAC's sizes saves more time than the arithmetic they do.
+    """
+    flat = torch.cat([p.detach().reshape(-1) for p in params])
+    offset = 0
+    for p in params:
+        p.data = flat[offset : offset + p.numel()].view_as(p)
+        offset += p.numel()
+    return flat
+
+
+class FlatAdam:
+    """Adam over parameters held in one flat buffer, their gradients in another.
+
+    A step is one call of the fused Adam kernel that ``torch.optim.Adam(fused=True)`` runs, on a
+    single tensor: the same arithmetic per element, without the optimizer's per-call Python
+    (~100 us, as much as the kernel itself at SAC's sizes). The ``torch.optim.Adam`` object holds the
+    state, so checkpoints use its ``state_dict``. ``zero_grad`` zeroes the gradient buffer (autograd
+    then accumulates into the views), so the gradients must never be set to None.
+    """
+
+    def __init__(self, params, lr: float, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
+        self.params = list(params)
+        self.flat = nn.Parameter(flatten_(self.params))
+        self.flat.grad = torch.zeros_like(self.flat)
+        offset = 0
+        for p in self.params:
+            p.grad = self.flat.grad[offset : offset + p.numel()].view_as(p)
+            offset += p.numel()
+        self.lr, self.betas, self.eps = lr, betas, eps
+        self.fused = self.flat.device.type in ("cpu", "cuda")
+        self.opt = torch.optim.Adam([self.flat], lr=lr, betas=betas, eps=eps, fused=self.fused)
+        zeros = lambda: torch.zeros_like(self.flat, memory_format=torch.preserve_format)  # noqa: E731
+        self.opt.state[self.flat] = {"step": torch.zeros((), device=self.flat.device),
+                                     "exp_avg": zeros(), "exp_avg_sq": zeros()}
+
+    def zero_grad(self) -> None:
+        self.flat.grad.zero_()
+
+    @torch.no_grad()
+    def step(self) -> None:
+        if not self.fused:
+            self.opt.step()
+            return
+        st = self.opt.state[self.flat]  # looked up each time: load_state_dict replaces these tensors
+        st["step"].add_(1)
+        torch._fused_adam_([self.flat], [self.flat.grad], [st["exp_avg"]], [st["exp_avg_sq"]], [], [st["step"]],
+                           lr=self.lr, beta1=self.betas[0], beta2=self.betas[1], weight_decay=0.0, eps=self.eps,
+                           amsgrad=False, maximize=False)
+
+    def state_dict(self) -> dict:
+        return self.opt.state_dict()
+
+    def load_state_dict(self, sd: dict) -> None:
+        self.opt.load_state_dict(sd)
+
+
 def frozen(module: nn.Module):
     """Context: no weight gradients for ``module`` (the actor's pass through Q needs only input grads)."""
 

@@ -13,15 +13,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from d2rl.agents.common import (
-    EnsembleQ,
-    GaussianActor,
-    MemberNoise,
-    adam,
-    frozen,
-    polyak,
-    trunk_sranks,
-)
+from d2rl.agents.common import EnsembleQ, FlatAdam, GaussianActor, MemberNoise, flatten_, trunk_sranks
 from d2rl.config import HParams, RunConfig
 from d2rl.nets import seeded_members, set_precision
 
@@ -78,9 +70,10 @@ class SAC:
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.log_alpha = torch.full((self.K,), math.log(self.hp.init_alpha), device=self.device, requires_grad=True)
         self.target_entropy = -self.hp.target_entropy_scale * act_dim
-        self.pi_opt = adam(self.actor.parameters(), self.hp.lr_policy)
-        self.q_opt = adam(self.q.parameters(), self.hp.lr_q)
-        self.alpha_opt = adam([self.log_alpha], self.hp.lr_alpha)
+        self.pi_opt = FlatAdam(self.actor.parameters(), self.hp.lr_policy)
+        self.q_opt = FlatAdam(self.q.parameters(), self.hp.lr_q)
+        self.alpha_opt = FlatAdam([self.log_alpha], self.hp.lr_alpha)
+        self.q_target_flat = flatten_(list(self.q_target.parameters()))  # Polyak averaging is one kernel
         self.noise = MemberNoise(self.seeds)
         for net in self.modules().values():  # targets too: they compute the TD target
             set_precision(net, self.hp.precision)
@@ -109,24 +102,24 @@ class SAC:
             target = b["rew"] + hp.gamma * (1.0 - b["done"]) * (q_next - alpha[:, None] * next_logp)
         q = self.q(b["obs"], b["act"])
         q_loss = (q - target.unsqueeze(1)).pow(2).mean(-1).sum(-1)  # per member: MSE(Q1) + MSE(Q2)
-        self.q_opt.zero_grad(set_to_none=True)
+        self.q_opt.zero_grad()
         q_loss.sum().backward()
         self.q_opt.step()
 
-        with frozen(self.q):
-            act, logp = self.actor.sample(b["obs"], eps[:, 1])
-            q_pi = self.q(b["obs"], act).min(dim=1).values
-            pi_loss = (alpha[:, None] * logp - q_pi).mean(-1)
-            self.pi_opt.zero_grad(set_to_none=True)
-            pi_loss.sum().backward()
-            self.pi_opt.step()
-
+        act, logp = self.actor.sample(b["obs"], eps[:, 1])
+        q_pi = self.q(b["obs"], act).min(dim=1).values
+        pi_loss = (alpha[:, None] * logp - q_pi).mean(-1)
         alpha_loss = -(self.log_alpha[:, None] * (logp.detach() + self.target_entropy)).mean(-1)
-        self.alpha_opt.zero_grad(set_to_none=True)
-        alpha_loss.sum().backward()
+        self.pi_opt.zero_grad()
+        self.alpha_opt.zero_grad()
+        # One backward for both losses (they share no parameters). `inputs` stops it at the policy and the
+        # temperature: the updated Q only scores actions here, so its weight gradients are never computed.
+        (pi_loss.sum() + alpha_loss.sum()).backward(inputs=[*self.pi_opt.params, self.log_alpha])
+        self.pi_opt.step()
         self.alpha_opt.step()
 
-        polyak(self.q_target, self.q, hp.tau)
+        with torch.no_grad():
+            self.q_target_flat.lerp_(self.q_opt.flat, hp.tau)  # Polyak: target += tau * (online - target)
         return {
             "loss/q": q_loss.detach(),
             "loss/policy": pi_loss.detach(),

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from d2rl.agents.common import DeterministicActor, EnsembleQ, MemberNoise, adam, frozen, polyak, trunk_sranks
+from d2rl.agents.common import DeterministicActor, EnsembleQ, FlatAdam, MemberNoise, flatten_, trunk_sranks
 from d2rl.config import HParams, RunConfig
 from d2rl.nets import seeded_members, set_precision
 
@@ -82,8 +82,10 @@ class TD3:
         ).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
-        self.pi_opt = adam(self.actor.parameters(), self.hp.lr_policy)
-        self.q_opt = adam(self.q.parameters(), self.hp.lr_q)
+        self.pi_opt = FlatAdam(self.actor.parameters(), self.hp.lr_policy)
+        self.q_opt = FlatAdam(self.q.parameters(), self.hp.lr_q)
+        self.actor_target_flat = flatten_(list(self.actor_target.parameters()))  # Polyak: one kernel each
+        self.q_target_flat = flatten_(list(self.q_target.parameters()))
         self.noise = MemberNoise(self.seeds)
         for net in self.modules().values():  # targets too: they compute the TD target
             set_precision(net, self.hp.precision)
@@ -111,19 +113,19 @@ class TD3:
             target = b["rew"] + hp.gamma * (1.0 - b["done"]) * q_next
         q = self.q(b["obs"], b["act"])
         q_loss = (q - target.unsqueeze(1)).pow(2).mean(-1).sum(-1)
-        self.q_opt.zero_grad(set_to_none=True)
+        self.q_opt.zero_grad()
         q_loss.sum().backward()
         self.q_opt.step()
 
         self.n_updates += 1
         if self.n_updates % hp.policy_delay == 0:
-            with frozen(self.q):
-                pi_loss = -self.q(b["obs"], self.actor(b["obs"]))[:, 0].mean(-1)  # Q1, as in TD3
-                self.pi_opt.zero_grad(set_to_none=True)
-                pi_loss.sum().backward()
-                self.pi_opt.step()
-            polyak(self.q_target, self.q, hp.tau)
-            polyak(self.actor_target, self.actor, hp.tau)
+            pi_loss = -self.q(b["obs"], self.actor(b["obs"]))[:, 0].mean(-1)  # Q1, as in TD3
+            self.pi_opt.zero_grad()
+            pi_loss.sum().backward(inputs=self.pi_opt.params)  # Q only scores here: no weight gradients for it
+            self.pi_opt.step()
+            with torch.no_grad():  # Polyak: target += tau * (online - target)
+                self.q_target_flat.lerp_(self.q_opt.flat, hp.tau)
+                self.actor_target_flat.lerp_(self.pi_opt.flat, hp.tau)
             self._last_pi_loss = pi_loss.detach()
         return {"loss/q": q_loss.detach(), "loss/policy": self._last_pi_loss}
 
