@@ -111,7 +111,7 @@ def test_flat_adam_matches_torch_adam_over_separate_tensors():
     ref_opt = torch.optim.Adam(ref, lr=1e-2, fused=True)
     opt = FlatAdam(mine, lr=1e-2)
     assert all(p.data.data_ptr() != q.data_ptr() for p, q in zip(mine, ref))
-    for step in range(4):
+    for _ in range(4):
         x = torch.randn(4)
         for ps, o in ((ref, ref_opt), (mine, opt)):
             o.zero_grad()
