@@ -43,7 +43,11 @@ class PackedLinear(nn.Module):
     """K independent affine maps: ``y[k] = x[k] @ weight[k] + bias[k]`` in one ``baddbmm``.
 
     ``fan_in`` sets the init scale; D2RL passes the fan-in of the concatenated layer it is part of.
+    ``acc``, if given, is added instead of the bias (D2RL's x-term). ``low``, when an optimizer sets it,
+    holds bfloat16 copies ``(weight, bias)`` that the forward uses instead of the fp32 parameters.
     """
+
+    low: tuple[Tensor, Tensor | None] | None = None
 
     def __init__(self, in_dim: int, out_dim: int, members: int, fan_in: int | None = None, bias: bool = True):
         super().__init__()
@@ -51,10 +55,10 @@ class PackedLinear(nn.Module):
         self.weight = _uniform((members, in_dim, out_dim), fan_in)
         self.bias = _uniform((members, 1, out_dim), fan_in) if bias else None
 
-    def forward(self, x: Tensor) -> Tensor:
-        if self.bias is None:
-            return torch.bmm(x, self.weight)
-        return torch.baddbmm(self.bias, x, self.weight)
+    def forward(self, x: Tensor, acc: Tensor | None = None) -> Tensor:
+        w, b = self.low if self.low is not None else (self.weight, self.bias)
+        acc = b if acc is None else acc
+        return torch.bmm(x, w) if acc is None else torch.baddbmm(acc, x, w)
 
 
 class Trunk(nn.Module):
@@ -86,18 +90,27 @@ class Trunk(nn.Module):
         return x, lambda y: y
 
     precision = "fp32"
-    """Compute precision of the hidden layers (`set_precision`); weights and the head stay fp32."""
+    """Compute precision of the hidden layers (`set_precision`); parameters and the head stay fp32."""
+
+    def hidden_layers(self) -> list[PackedLinear]:
+        """Every layer but the head: the ones ``precision`` applies to."""
+        return [m for m in self.modules() if isinstance(m, PackedLinear) and m is not self.head]
+
+    def _features(self, x: Tensor) -> Tensor:
+        """h_L in the trunk's precision. bf16 runs under autocast, which leaves layers with bf16 ``low``
+        copies as they are and casts fp32 weights (CURL's, which keep torch's Adam) at every call."""
+        if self.precision != "bf16":
+            return self.features(x)
+        with torch.autocast(x.device.type, dtype=torch.bfloat16):
+            return self.features(x.to(torch.bfloat16))  # cast once: D2RL reads x at every layer
 
     def forward(self, x: Tensor) -> Tensor:
         x, restore = self._packed(x)
-        bf16 = self.precision == "bf16"
-        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=bf16):
-            h = self.features(x.to(torch.bfloat16) if bf16 else x)  # cast once: D2RL reads x at every layer
-        return restore(self.head(h.float()))
+        return restore(self.head(self._features(x).float()))
 
     def packed_features(self, x: Tensor) -> Tensor:
         x, restore = self._packed(x)
-        return restore(self.features(x))
+        return restore(self._features(x).float())
 
 
 @register("mlp")
@@ -131,19 +144,20 @@ class D2RL(Trunk):
         super().__init__(in_dim, out_dim, depth, width, members)
         self.first = PackedLinear(in_dim, width, members)
         fan_in = width + in_dim  # fan-in of the concatenated layer [h; x]
-        self.hidden = nn.ParameterList(_uniform((members, width, width), fan_in) for _ in range(depth - 1))
-        self.skip = nn.ModuleList(PackedLinear(in_dim, width, members, fan_in=fan_in) for _ in range(depth - 1))
+        n = depth - 1
+        self.hidden = nn.ModuleList(PackedLinear(width, width, members, fan_in=fan_in, bias=False) for _ in range(n))
+        self.skip = nn.ModuleList(PackedLinear(in_dim, width, members, fan_in=fan_in) for _ in range(n))
 
     def features(self, x: Tensor) -> Tensor:
         h = torch.relu_(self.first(x))
-        for w_h, skip in zip(self.hidden, self.skip):
-            h = torch.relu_(torch.baddbmm(skip(x), h, w_h))
+        for hidden, skip in zip(self.hidden, self.skip):
+            h = torch.relu_(hidden(h, acc=skip(x)))  # relu(h W_h + x W_x + b)
         return h
 
     def layer_weight(self, layer: int, member: int) -> Tensor:
         """Weight of hidden layer ``layer`` (2..L) in concatenation form: rows ``[h; x]``."""
         j = layer - 2
-        return torch.cat([self.hidden[j][member], self.skip[j].weight[member]], dim=0)
+        return torch.cat([self.hidden[j].weight[member], self.skip[j].weight[member]], dim=0)
 
     def penultimate_weight(self, member: int) -> Tensor:
         if self.depth == 1:

@@ -120,11 +120,27 @@ def test_flat_adam_matches_torch_adam_over_separate_tensors():
         for p, q in zip(mine, ref):
             torch.testing.assert_close(p, q, rtol=1e-6, atol=1e-7)
     # every parameter and gradient is a view into the two buffers, and stays one after steps
-    flat = opt.flat.detach()
+    flat = opt.flat.data
     assert mine[0].data_ptr() == flat.data_ptr() and mine[1].data_ptr() == flat[12:].data_ptr()
     assert mine[1].grad.data_ptr() == opt.flat.grad[12:].data_ptr()
     opt.zero_grad()
     assert float(opt.flat.grad.abs().sum()) == 0.0
+
+
+def test_bf16_copies_follow_the_fp32_weights():
+    """bf16 trunks compute with bfloat16 copies refreshed after each step; the fp32 weights stay the master."""
+    cfg = RunConfig(algo="sac", seeds=(0, 1), policy_width=16, q_width=16, q_arch="d2rl", q_depth=3,
+                    hp=(("precision", "bf16"),))
+    a = make(cfg, (OBS,), ACT)
+    layers = [m for m in a.q.modules() if getattr(m, "low", None) is not None]
+    assert len(layers) == 5 and a.q.net.head.low is None  # first, 2 hidden, 2 skip; not the head
+    a.update(batch(2))
+    for net in (a.actor, a.q, a.q_target):
+        for layer in (m for m in net.modules() if getattr(m, "low", None) is not None):
+            assert layer.weight.dtype == torch.float32 and layer.low[0].dtype == torch.bfloat16
+            torch.testing.assert_close(layer.low[0], layer.weight.detach().bfloat16(), rtol=0, atol=0)
+    # gradients reached the fp32 master through the copies
+    assert float(a.q_opt.flat.grad.abs().sum()) > 0 and float(a.q_opt.flat.low_grad.abs().sum()) > 0
 
 
 def test_sac_policy_step_leaves_the_critic_gradients_alone():
@@ -134,7 +150,7 @@ def test_sac_policy_step_leaves_the_critic_gradients_alone():
     b = batch(1)
     grads = []
     step = a.q_opt.step
-    a.q_opt.step = lambda: (grads.append(a.q_opt.flat.grad.clone()), step())
+    a.q_opt.step = lambda: (step(), grads.append(a.q_opt.flat.grad.clone()))
     a.update(b)
     assert float(grads[0].abs().sum()) > 0
     torch.testing.assert_close(a.q_opt.flat.grad, grads[0], rtol=0, atol=0)

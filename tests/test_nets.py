@@ -64,9 +64,9 @@ def test_d2rl_layers_after_the_first_receive_the_input(depth):
     net = make_net("d2rl", IN, OUT, depth, W)
     x1, x2 = torch.randn(1, 4, IN), torch.randn(1, 4, IN)
     h = torch.relu(net.first(x1))
-    for j, (w_h, skip) in enumerate(zip(net.hidden, net.skip)):
-        a = torch.baddbmm(skip(x1), h, w_h)
-        b = torch.baddbmm(skip(x2), h, w_h)
+    for j, (hidden, skip) in enumerate(zip(net.hidden, net.skip)):
+        a = hidden(h, acc=skip(x1))
+        b = hidden(h, acc=skip(x2))
         assert not torch.allclose(a, b), f"layer {j + 2} ignores the network input"
     # and the split form equals the paper's explicit concatenation
     x = torch.randn(1, 6, IN)

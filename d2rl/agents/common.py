@@ -12,7 +12,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from d2rl.nets import make_net
+from d2rl.nets import PackedLinear, Trunk, make_net
 from d2rl.srank import srank
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # the paper's listing (LOG_SIG_MIN, LOG_SIG_MAX)
@@ -99,65 +99,116 @@ def polyak(target: nn.Module, online: nn.Module, tau: float) -> None:
     torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)
 
 
-@torch.no_grad()
-def flatten_(params: list[Tensor]) -> Tensor:
-    """Move ``params`` into one contiguous buffer, in place: each becomes a view of it. Returns the buffer.
+def bf16_layers(module: nn.Module) -> list[PackedLinear]:
+    """Hidden layers of the bf16 trunks in ``module`` (`set_precision`); heads stay fp32."""
+    return [layer for m in module.modules() if isinstance(m, Trunk) and m.precision == "bf16"
+            for layer in m.hidden_layers()]
 
-    One buffer turns per-tensor loops (Adam, Polyak averaging, zeroing gradients) into one kernel each,
-    which at SAC's sizes saves more time than the arithmetic they do.
+
+class FlatParams:
+    """Parameters moved into one flat fp32 buffer (each becomes a view of it), gradients into another.
+
+    One buffer turns per-tensor loops (Adam, Polyak averaging, zeroing gradients) into one kernel
+    each, which at SAC's sizes saves more time than the arithmetic they do. Layers in ``low`` (bf16
+    trunks) also get bfloat16 copies of their weights, refreshed by ``sync_low`` after each change:
+    their forward reads the copies, so nothing is cast per call, and their gradients arrive in bf16.
+    The fp32 buffer stays the master copy that Adam, Polyak averaging and checkpoints see.
     """
-    flat = torch.cat([p.detach().reshape(-1) for p in params])
-    offset = 0
-    for p in params:
-        p.data = flat[offset : offset + p.numel()].view_as(p)
-        offset += p.numel()
-    return flat
+
+    def __init__(self, params, low: list[PackedLinear] = (), grads: bool = True):
+        low_tensors = [t for layer in low for t in (layer.weight, layer.bias) if t is not None]
+        ids = {id(t) for t in low_tensors}
+        self.params = low_tensors + [p for p in params if id(p) not in ids]  # bf16-copied ones first
+        with torch.no_grad():
+            self.data = torch.cat([p.detach().reshape(-1) for p in self.params])
+        self.grad = torch.zeros_like(self.data) if grads else None
+        self.n_low = sum(t.numel() for t in low_tensors)
+        self.low = torch.empty(self.n_low, dtype=torch.bfloat16, device=self.data.device)
+        self.low_grad = torch.zeros_like(self.low) if grads else None
+        views = lambda flat, ts: [flat[o - t.numel() : o].view_as(t) for t, o in zip(ts, _ends(ts))]  # noqa: E731
+        for p, v in zip(self.params, views(self.data, self.params)):
+            p.data = v
+        if grads:
+            for p, g in zip(self.params, views(self.grad, self.params)):
+                p.grad = g
+        copies = views(self.low, low_tensors)
+        for c, g in zip(copies, views(self.low_grad, low_tensors) if grads else [None] * len(copies)):
+            c.requires_grad_(grads)
+            c.grad = g
+        it = iter(copies)
+        for layer in low:
+            layer.low = (next(it), next(it) if layer.bias is not None else None)
+        self.leaves = copies + self.params[len(low_tensors):]  # what autograd accumulates into
+        self.sync_low()
+
+    @torch.no_grad()
+    def sync_low(self) -> None:
+        if self.n_low:
+            self.low.copy_(self.data[: self.n_low])
+
+    def zero_grad(self) -> None:
+        self.grad.zero_()
+        self.low_grad.zero_()
+
+    def gather_grad(self) -> Tensor:
+        """The full fp32 gradient (bf16 gradients cast into their slots)."""
+        if self.n_low:
+            self.grad[: self.n_low].copy_(self.low_grad)
+        return self.grad
+
+
+def _ends(ts: list[Tensor]) -> list[int]:
+    out, o = [], 0
+    for t in ts:
+        o += t.numel()
+        out.append(o)
+    return out
 
 
 class FlatAdam:
-    """Adam over parameters held in one flat buffer, their gradients in another.
+    """Adam over a ``FlatParams``: one call of the fused kernel that ``torch.optim.Adam(fused=True)`` runs.
 
-    A step is one call of the fused Adam kernel that ``torch.optim.Adam(fused=True)`` runs, on a
-    single tensor: the same arithmetic per element, without the optimizer's per-call Python
+    The same arithmetic per element, on a single tensor, without the optimizer's per-call Python
     (~100 us, as much as the kernel itself at SAC's sizes). The ``torch.optim.Adam`` object holds the
-    state, so checkpoints use its ``state_dict``. ``zero_grad`` zeroes the gradient buffer (autograd
+    state, so checkpoints use its ``state_dict``. ``zero_grad`` zeroes the gradient buffers (autograd
     then accumulates into the views), so the gradients must never be set to None.
     """
 
-    def __init__(self, params, lr: float, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8):
-        self.params = list(params)
-        self.flat = nn.Parameter(flatten_(self.params))
-        self.flat.grad = torch.zeros_like(self.flat)
-        offset = 0
-        for p in self.params:
-            p.grad = self.flat.grad[offset : offset + p.numel()].view_as(p)
-            offset += p.numel()
+    def __init__(self, params, lr: float, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8,
+                 low: list[PackedLinear] = ()):
+        self.flat = FlatParams(params, low)
+        self.params = self.flat.leaves  # pass as backward(inputs=...)
+        self.master = nn.Parameter(self.flat.data)  # shares the buffer
+        self.master.grad = self.flat.grad
         self.lr, self.betas, self.eps = lr, betas, eps
-        self.fused = self.flat.device.type in ("cpu", "cuda")
-        self.opt = torch.optim.Adam([self.flat], lr=lr, betas=betas, eps=eps, fused=self.fused)
-        zeros = lambda: torch.zeros_like(self.flat, memory_format=torch.preserve_format)  # noqa: E731
-        self.opt.state[self.flat] = {"step": torch.zeros((), device=self.flat.device),
-                                     "exp_avg": zeros(), "exp_avg_sq": zeros()}
+        self.fused = self.master.device.type in ("cpu", "cuda")
+        self.opt = torch.optim.Adam([self.master], lr=lr, betas=betas, eps=eps, fused=self.fused)
+        zeros = lambda: torch.zeros_like(self.master, memory_format=torch.preserve_format)  # noqa: E731
+        self.opt.state[self.master] = {"step": torch.zeros((), device=self.master.device),
+                                       "exp_avg": zeros(), "exp_avg_sq": zeros()}
 
     def zero_grad(self) -> None:
-        self.flat.grad.zero_()
+        self.flat.zero_grad()
 
     @torch.no_grad()
     def step(self) -> None:
-        if not self.fused:
+        self.flat.gather_grad()
+        if self.fused:
+            st = self.opt.state[self.master]  # looked up each time: load_state_dict replaces these tensors
+            st["step"].add_(1)
+            torch._fused_adam_([self.master], [self.master.grad], [st["exp_avg"]], [st["exp_avg_sq"]], [],
+                               [st["step"]], lr=self.lr, beta1=self.betas[0], beta2=self.betas[1],
+                               weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False)
+        else:
             self.opt.step()
-            return
-        st = self.opt.state[self.flat]  # looked up each time: load_state_dict replaces these tensors
-        st["step"].add_(1)
-        torch._fused_adam_([self.flat], [self.flat.grad], [st["exp_avg"]], [st["exp_avg_sq"]], [], [st["step"]],
-                           lr=self.lr, beta1=self.betas[0], beta2=self.betas[1], weight_decay=0.0, eps=self.eps,
-                           amsgrad=False, maximize=False)
+        self.flat.sync_low()
 
     def state_dict(self) -> dict:
         return self.opt.state_dict()
 
     def load_state_dict(self, sd: dict) -> None:
         self.opt.load_state_dict(sd)
+        self.flat.sync_low()  # the modules' fp32 weights were loaded first
 
 
 def frozen(module: nn.Module):

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from d2rl.agents.common import EnsembleQ, FlatAdam, GaussianActor, MemberNoise, flatten_, trunk_sranks
+from d2rl.agents.common import EnsembleQ, FlatAdam, FlatParams, GaussianActor, MemberNoise, bf16_layers, trunk_sranks
 from d2rl.config import HParams, RunConfig
 from d2rl.nets import seeded_members, set_precision
 
@@ -70,13 +70,13 @@ class SAC:
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         self.log_alpha = torch.full((self.K,), math.log(self.hp.init_alpha), device=self.device, requires_grad=True)
         self.target_entropy = -self.hp.target_entropy_scale * act_dim
-        self.pi_opt = FlatAdam(self.actor.parameters(), self.hp.lr_policy)
-        self.q_opt = FlatAdam(self.q.parameters(), self.hp.lr_q)
-        self.alpha_opt = FlatAdam([self.log_alpha], self.hp.lr_alpha)
-        self.q_target_flat = flatten_(list(self.q_target.parameters()))  # Polyak averaging is one kernel
-        self.noise = MemberNoise(self.seeds)
-        for net in self.modules().values():  # targets too: they compute the TD target
+        for net in (self.actor, self.q, self.q_target):  # targets too: they compute the TD target
             set_precision(net, self.hp.precision)
+        self.pi_opt = FlatAdam(self.actor.parameters(), self.hp.lr_policy, low=bf16_layers(self.actor))
+        self.q_opt = FlatAdam(self.q.parameters(), self.hp.lr_q, low=bf16_layers(self.q))
+        self.alpha_opt = FlatAdam([self.log_alpha], self.hp.lr_alpha)
+        self.q_target_flat = FlatParams(self.q_target.parameters(), bf16_layers(self.q_target), grads=False)
+        self.noise = MemberNoise(self.seeds)
 
     @torch.no_grad()
     def act(self, obs: Tensor, explore: bool) -> Tensor:
@@ -119,7 +119,8 @@ class SAC:
         self.alpha_opt.step()
 
         with torch.no_grad():
-            self.q_target_flat.lerp_(self.q_opt.flat, hp.tau)  # Polyak: target += tau * (online - target)
+            self.q_target_flat.data.lerp_(self.q_opt.flat.data, hp.tau)  # Polyak: target += tau * (online - target)
+            self.q_target_flat.sync_low()
         return {
             "loss/q": q_loss.detach(),
             "loss/policy": pi_loss.detach(),
@@ -148,6 +149,7 @@ class SAC:
     def load_state_dict(self, sd: dict) -> None:
         for k, m in self.modules().items():
             m.load_state_dict(sd[k])
+        self.q_target_flat.sync_low()
         with torch.no_grad():
             self.log_alpha.copy_(sd["log_alpha"])
         self.pi_opt.load_state_dict(sd["pi_opt"])

@@ -12,7 +12,15 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from d2rl.agents.common import DeterministicActor, EnsembleQ, FlatAdam, MemberNoise, flatten_, trunk_sranks
+from d2rl.agents.common import (
+    DeterministicActor,
+    EnsembleQ,
+    FlatAdam,
+    FlatParams,
+    MemberNoise,
+    bf16_layers,
+    trunk_sranks,
+)
 from d2rl.config import HParams, RunConfig
 from d2rl.nets import seeded_members, set_precision
 
@@ -82,13 +90,15 @@ class TD3:
         ).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
-        self.pi_opt = FlatAdam(self.actor.parameters(), self.hp.lr_policy)
-        self.q_opt = FlatAdam(self.q.parameters(), self.hp.lr_q)
-        self.actor_target_flat = flatten_(list(self.actor_target.parameters()))  # Polyak: one kernel each
-        self.q_target_flat = flatten_(list(self.q_target.parameters()))
-        self.noise = MemberNoise(self.seeds)
-        for net in self.modules().values():  # targets too: they compute the TD target
+        for net in (self.actor, self.q, self.actor_target, self.q_target):  # targets too: the TD target
             set_precision(net, self.hp.precision)
+        self.pi_opt = FlatAdam(self.actor.parameters(), self.hp.lr_policy, low=bf16_layers(self.actor))
+        self.q_opt = FlatAdam(self.q.parameters(), self.hp.lr_q, low=bf16_layers(self.q))
+        self.targets = [  # (target, online) pairs for Polyak averaging, one kernel each
+            (FlatParams(t.parameters(), bf16_layers(t), grads=False), o.flat)
+            for t, o in ((self.actor_target, self.pi_opt), (self.q_target, self.q_opt))
+        ]
+        self.noise = MemberNoise(self.seeds)
         self.n_updates = 0
         self._last_pi_loss = torch.zeros(self.K, device=self.device)
 
@@ -123,9 +133,10 @@ class TD3:
             self.pi_opt.zero_grad()
             pi_loss.sum().backward(inputs=self.pi_opt.params)  # Q only scores here: no weight gradients for it
             self.pi_opt.step()
-            with torch.no_grad():  # Polyak: target += tau * (online - target)
-                self.q_target_flat.lerp_(self.q_opt.flat, hp.tau)
-                self.actor_target_flat.lerp_(self.pi_opt.flat, hp.tau)
+            with torch.no_grad():
+                for target, online in self.targets:  # Polyak: target += tau * (online - target)
+                    target.data.lerp_(online.data, hp.tau)
+                    target.sync_low()
             self._last_pi_loss = pi_loss.detach()
         return {"loss/q": q_loss.detach(), "loss/policy": self._last_pi_loss}
 
@@ -148,6 +159,8 @@ class TD3:
     def load_state_dict(self, sd: dict) -> None:
         for k, m in self.modules().items():
             m.load_state_dict(sd[k])
+        for target, _ in self.targets:
+            target.sync_low()
         self.pi_opt.load_state_dict(sd["pi_opt"])
         self.q_opt.load_state_dict(sd["q_opt"])
         self.noise.load(sd["noise"])
