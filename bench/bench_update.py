@@ -1,8 +1,11 @@
 """How close is one SAC update to its matrix-multiply floor?  (speed issue, targets 1, 2 and 5)
 
 For each configuration this records every matmul the update runs (forward and backward), counts
-their FLOPs, and times exactly those matmuls alone at the same sizes in this process: that sum is
-the floor. The update's median wall time over the floor is the efficiency ratio.
+their FLOPs, and times exactly those matmuls alone at the same sizes in this process: the sum of
+their medians is the floor. The update's median wall time over the floor is the efficiency ratio.
+Updates and lone matmuls alternate round by round, so both see the same drift in machine load; each
+lone matmul is timed on its second back-to-back call, with warm caches, and again in one block of calls
+in a row, and counts at the lower of the two medians: the floor is a best case for the matmuls.
 
     python bench/bench_update.py                 # HalfCheetah-v5 shapes, width 256, batch 256
     python bench/bench_update.py --threads 1 2   # also compare intra-op thread counts
@@ -32,7 +35,8 @@ from d2rl.config import RunConfig
 
 OBS, ACT = 17, 6  # HalfCheetah-v5
 aten = torch.ops.aten
-MATMULS = {aten.mm.default, aten.bmm.default, aten.addmm.default, aten.baddbmm.default}
+ACCUMULATING = {aten.addmm.default, aten.baddbmm.default, aten.baddbmm_.default}  # (acc, a, b)
+MATMULS = {aten.mm.default, aten.bmm.default} | ACCUMULATING
 
 
 class RecordMatmuls(TorchDispatchMode):
@@ -44,7 +48,7 @@ class RecordMatmuls(TorchDispatchMode):
 
     def __torch_dispatch__(self, func, types, args=(), kwargs=None):
         if func in MATMULS:
-            a, b = (args[1], args[2]) if func in (aten.addmm.default, aten.baddbmm.default) else (args[0], args[1])
+            a, b = (args[1], args[2]) if func in ACCUMULATING else (args[0], args[1])
             self.calls[(func, tuple(a.shape), tuple(b.shape), a.is_contiguous(), b.is_contiguous(), a.dtype)] += 1
         return func(*args, **(kwargs or {}))
 
@@ -58,22 +62,25 @@ def flops(shape_a: tuple[int, ...], shape_b: tuple[int, ...]) -> int:
     return 2 * nb * m * k * n
 
 
-def time_matmul(shape_a, shape_b, contig_a, contig_b, dtype, repeats: int) -> float:
-    """Median seconds of one matmul at these sizes and dtype (bmm for 3-d, mm for 2-d), layout as in the update."""
-    def make(shape, contig):
-        t = torch.randn(*shape) if contig else torch.randn(*shape[:-2], shape[-1], shape[-2]).transpose(-1, -2)
-        return t.to(dtype)
+class Matmul:
+    """One matmul of the update, rebuilt alone at its sizes, dtype and layout, for timing."""
 
-    a, b = make(shape_a, contig_a), make(shape_b, contig_b)
-    f = torch.bmm if a.dim() == 3 else torch.mm
-    for _ in range(3):
-        f(a, b)
-    ts = []
-    for _ in range(repeats):
+    def __init__(self, shape_a, shape_b, contig_a, contig_b, dtype):
+        def make(shape, contig):
+            t = torch.randn(*shape) if contig else torch.randn(*shape[:-2], shape[-1], shape[-2]).transpose(-1, -2)
+            return t.to(dtype)
+
+        self.a, self.b = make(shape_a, contig_a), make(shape_b, contig_b)
+        self.f = torch.bmm if self.a.dim() == 3 else torch.mm
+        for _ in range(3):
+            self.f(self.a, self.b)
+
+    def time(self) -> float:
+        """Seconds of one call with its operands already in cache (the best case: a strict floor)."""
+        self.f(self.a, self.b)
         t = time.perf_counter()
-        f(a, b)
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
+        self.f(self.a, self.b)
+        return time.perf_counter() - t
 
 
 def make_agent(arch: str, depth: int, members: int, width: int, precision: str = "fp32"):
@@ -97,14 +104,21 @@ def measure(arch: str, depth: int, members: int, width: int, bsize: int, repeats
     with rec:
         agent.update(b)
     total_flops = sum(flops(a, bb) * n for (_, a, bb, *_), n in rec.calls.items())
-    floor = sum(time_matmul(a, bb, ca, cb, dt, repeats) * n for (_, a, bb, ca, cb, dt), n in rec.calls.items())
-    times = []
+    mms = [(Matmul(a, bb, ca, cb, dt), n) for (_, a, bb, ca, cb, dt), n in rec.calls.items()]
+    # interleaved: each round times one update, then each distinct matmul once, so the floor and the
+    # update see the same drift in machine load
+    times, mm_times = [], [[] for _ in mms]
     faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     for _ in range(repeats):
         t = time.perf_counter()
         agent.update(b)
         times.append(time.perf_counter() - t)
+        for (mm, _), ts in zip(mms, mm_times):
+            ts.append(mm.time())
     faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / repeats
+    # and once more back to back, `repeats` calls in a row; each matmul counts at the lower median
+    floor = sum(min(statistics.median(ts), statistics.median([mm.time() for _ in range(repeats)])) * n
+                for (mm, n), ts in zip(mms, mm_times))
     t_update = statistics.median(times)
     return {"config": f"{arch}-{depth} x{members}", "gflop": total_flops / 1e9, "rate": total_flops / floor / 1e9,
             "floor_ms": floor * 1e3, "update_ms": t_update * 1e3, "ratio": t_update / floor,

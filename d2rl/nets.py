@@ -43,8 +43,9 @@ class PackedLinear(nn.Module):
     """K independent affine maps: ``y[k] = x[k] @ weight[k] + bias[k]`` in one ``baddbmm``.
 
     ``fan_in`` sets the init scale; D2RL passes the fan-in of the concatenated layer it is part of.
-    ``acc``, if given, is added instead of the bias (D2RL's x-term). ``low``, when an optimizer sets it,
-    holds bfloat16 copies ``(weight, bias)`` that the forward uses instead of the fp32 parameters.
+    ``acc``, if given, replaces the bias and is accumulated into in place (D2RL's x-term: no new
+    tensor, no copy). ``low``, when an optimizer sets it, holds bfloat16 copies ``(weight, bias)`` that
+    the forward uses instead of the fp32 parameters.
     """
 
     low: tuple[Tensor, Tensor | None] | None = None
@@ -57,8 +58,9 @@ class PackedLinear(nn.Module):
 
     def forward(self, x: Tensor, acc: Tensor | None = None) -> Tensor:
         w, b = self.low if self.low is not None else (self.weight, self.bias)
-        acc = b if acc is None else acc
-        return torch.bmm(x, w) if acc is None else torch.baddbmm(acc, x, w)
+        if acc is not None:  # in-place ops skip autocast: match acc's dtype (a no-op for bf16 copies)
+            return acc.baddbmm_(x, w.to(acc.dtype))
+        return torch.bmm(x, w) if b is None else torch.baddbmm(b, x, w)
 
 
 class Trunk(nn.Module):

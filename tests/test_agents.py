@@ -119,12 +119,13 @@ def test_flat_adam_matches_torch_adam_over_separate_tensors():
             o.step()
         for p, q in zip(mine, ref):
             torch.testing.assert_close(p, q, rtol=1e-6, atol=1e-7)
-    # every parameter and gradient is a view into the two buffers, and stays one after steps
+    # every parameter is a view into the flat buffer, and stays one after steps; the gradient buffer
+    # holds the last gradients, in order
     flat = opt.flat.data
     assert mine[0].data_ptr() == flat.data_ptr() and mine[1].data_ptr() == flat[12:].data_ptr()
-    assert mine[1].grad.data_ptr() == opt.flat.grad[12:].data_ptr()
+    torch.testing.assert_close(opt.flat.grad, torch.cat([p.grad.reshape(-1) for p in mine]), rtol=0, atol=0)
     opt.zero_grad()
-    assert float(opt.flat.grad.abs().sum()) == 0.0
+    assert all(p.grad is None for p in mine)
 
 
 def test_bf16_copies_follow_the_fp32_weights():
@@ -140,7 +141,9 @@ def test_bf16_copies_follow_the_fp32_weights():
             assert layer.weight.dtype == torch.float32 and layer.low[0].dtype == torch.bfloat16
             torch.testing.assert_close(layer.low[0], layer.weight.detach().bfloat16(), rtol=0, atol=0)
     # gradients reached the fp32 master through the copies
-    assert float(a.q_opt.flat.grad.abs().sum()) > 0 and float(a.q_opt.flat.low_grad.abs().sum()) > 0
+    assert float(a.q_opt.flat.grad.abs().sum()) > 0
+    copies = [t for t in a.q_opt.flat.leaves if t.dtype == torch.bfloat16]
+    assert len(copies) == 8 and all(c.grad is not None and c.grad.dtype == torch.bfloat16 for c in copies)
 
 
 def test_sac_policy_step_leaves_the_critic_gradients_alone():

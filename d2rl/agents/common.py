@@ -106,13 +106,14 @@ def bf16_layers(module: nn.Module) -> list[PackedLinear]:
 
 
 class FlatParams:
-    """Parameters moved into one flat fp32 buffer (each becomes a view of it), gradients into another.
+    """Parameters moved into one flat fp32 buffer (each becomes a view of it), for one-kernel updates.
 
-    One buffer turns per-tensor loops (Adam, Polyak averaging, zeroing gradients) into one kernel
-    each, which at SAC's sizes saves more time than the arithmetic they do. Layers in ``low`` (bf16
-    trunks) also get bfloat16 copies of their weights, refreshed by ``sync_low`` after each change:
-    their forward reads the copies, so nothing is cast per call, and their gradients arrive in bf16.
-    The fp32 buffer stays the master copy that Adam, Polyak averaging and checkpoints see.
+    One buffer turns per-tensor loops (Adam, Polyak averaging) into one kernel each, which at SAC's
+    sizes saves more time than the arithmetic they do. Layers in ``low`` (bf16 trunks) also get
+    bfloat16 copies of their weights, refreshed by ``sync_low`` after each change: their forward reads
+    the copies, so nothing is cast per call. The fp32 buffer stays the master copy that Adam, Polyak
+    averaging and checkpoints see. Autograd writes each leaf's gradient as usual (``leaves``: the bf16
+    copies and the other parameters); ``gather_grad`` copies them into one fp32 buffer in one call.
     """
 
     def __init__(self, params, low: list[PackedLinear] = (), grads: bool = True):
@@ -121,24 +122,17 @@ class FlatParams:
         self.params = low_tensors + [p for p in params if id(p) not in ids]  # bf16-copied ones first
         with torch.no_grad():
             self.data = torch.cat([p.detach().reshape(-1) for p in self.params])
-        self.grad = torch.zeros_like(self.data) if grads else None
         self.n_low = sum(t.numel() for t in low_tensors)
         self.low = torch.empty(self.n_low, dtype=torch.bfloat16, device=self.data.device)
-        self.low_grad = torch.zeros_like(self.low) if grads else None
-        views = lambda flat, ts: [flat[o - t.numel() : o].view_as(t) for t, o in zip(ts, _ends(ts))]  # noqa: E731
-        for p, v in zip(self.params, views(self.data, self.params)):
+        for p, v in zip(self.params, _views(self.data, self.params)):
             p.data = v
-        if grads:
-            for p, g in zip(self.params, views(self.grad, self.params)):
-                p.grad = g
-        copies = views(self.low, low_tensors)
-        for c, g in zip(copies, views(self.low_grad, low_tensors) if grads else [None] * len(copies)):
-            c.requires_grad_(grads)
-            c.grad = g
+        copies = [c.requires_grad_(grads) for c in _views(self.low, low_tensors)]
         it = iter(copies)
         for layer in low:
             layer.low = (next(it), next(it) if layer.bias is not None else None)
         self.leaves = copies + self.params[len(low_tensors):]  # what autograd accumulates into
+        self.grad = torch.zeros_like(self.data) if grads else None
+        self._slots = _views(self.grad, self.params) if grads else []  # leaf i's gradient goes to slot i
         self.sync_low()
 
     @torch.no_grad()
@@ -147,21 +141,26 @@ class FlatParams:
             self.low.copy_(self.data[: self.n_low])
 
     def zero_grad(self) -> None:
-        self.grad.zero_()
-        self.low_grad.zero_()
+        for t in self.leaves:
+            t.grad = None
 
+    @torch.no_grad()
     def gather_grad(self) -> Tensor:
-        """The full fp32 gradient (bf16 gradients cast into their slots)."""
-        if self.n_low:
-            self.grad[: self.n_low].copy_(self.low_grad)
+        """The fp32 gradient buffer, filled from the leaves' gradients (bf16 ones cast); None counts as 0."""
+        pairs = [(s, t.grad) for s, t in zip(self._slots, self.leaves) if t.grad is not None]
+        if len(pairs) < len(self._slots):
+            self.grad.zero_()
+        if pairs:
+            torch._foreach_copy_([s for s, _ in pairs], [g for _, g in pairs])
         return self.grad
 
 
-def _ends(ts: list[Tensor]) -> list[int]:
+def _views(flat: Tensor, like: list[Tensor]) -> list[Tensor]:
+    """Consecutive views of ``flat`` shaped like ``like``."""
     out, o = [], 0
-    for t in ts:
+    for t in like:
+        out.append(flat[o : o + t.numel()].view_as(t))
         o += t.numel()
-        out.append(o)
     return out
 
 
@@ -170,8 +169,8 @@ class FlatAdam:
 
     The same arithmetic per element, on a single tensor, without the optimizer's per-call Python
     (~100 us, as much as the kernel itself at SAC's sizes). The ``torch.optim.Adam`` object holds the
-    state, so checkpoints use its ``state_dict``. ``zero_grad`` zeroes the gradient buffers (autograd
-    then accumulates into the views), so the gradients must never be set to None.
+    state, so checkpoints use its ``state_dict``. Backward passes that feed a step must use
+    ``params`` (the autograd leaves) as their ``inputs``, or reach them all.
     """
 
     def __init__(self, params, lr: float, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8,
