@@ -56,6 +56,15 @@ class PackedLinear(nn.Module):
         self.weight = _uniform((members, in_dim, out_dim), fan_in)
         self.bias = _uniform((members, 1, out_dim), fan_in) if bias else None
 
+    @classmethod
+    def of(cls, weight: Tensor, bias: Tensor | None) -> PackedLinear:
+        """A layer holding (copies of) these initial values."""
+        layer = cls.__new__(cls)
+        nn.Module.__init__(layer)
+        layer.weight = nn.Parameter(weight.detach().clone())
+        layer.bias = nn.Parameter(bias.detach().clone()) if bias is not None else None
+        return layer
+
     def forward(self, x: Tensor, acc: Tensor | None = None) -> Tensor:
         w, b = self.low if self.low is not None else (self.weight, self.bias)
         if acc is not None:  # in-place ops skip autocast: match acc's dtype (a no-op for bf16 copies)
@@ -147,8 +156,13 @@ class D2RL(Trunk):
         self.first = PackedLinear(in_dim, width, members)
         fan_in = width + in_dim  # fan-in of the concatenated layer [h; x]
         n = depth - 1
-        self.hidden = nn.ModuleList(PackedLinear(width, width, members, fan_in=fan_in, bias=False) for _ in range(n))
-        self.skip = nn.ModuleList(PackedLinear(in_dim, width, members, fan_in=fan_in) for _ in range(n))
+        # drawn in this order and these shapes (all x-rows, their biases, then the h-rows) so that a seed
+        # gives the same initial network as before the x-rows were split per layer
+        w_x, b_x = _uniform((members, in_dim, n * width), fan_in), _uniform((members, 1, n * width), fan_in)
+        w_h = [_uniform((members, width, width), fan_in) for _ in range(n)]
+        cols = [slice(j * width, (j + 1) * width) for j in range(n)]
+        self.hidden = nn.ModuleList(PackedLinear.of(w, None) for w in w_h)
+        self.skip = nn.ModuleList(PackedLinear.of(w_x[..., c], b_x[..., c]) for c in cols)
 
     def features(self, x: Tensor) -> Tensor:
         h = torch.relu_(self.first(x))
