@@ -130,3 +130,21 @@ def test_bf16_hidden_layers_keep_fp32_head_and_gradients(arch):
     assert all(p.grad is not None and p.grad.dtype == torch.float32 for p in net.parameters())
     with pytest.raises(ValueError, match="valid choices: fp32, bf16"):
         set_precision(net, "fp16")
+
+
+def test_d2rl_init_draws_all_x_rows_as_one_block():
+    """The random stream is consumed as when the x-rows of all layers were one [in, (L-1) W] weight,
+    so a seed gives the same initial network as runs logged before the per-layer split."""
+    from d2rl.nets import _uniform
+
+    torch.manual_seed(0)
+    net = make_net("d2rl", IN, OUT, 3, W)
+    torch.manual_seed(0)
+    _uniform((1, W, OUT), W), _uniform((1, 1, OUT), W)  # head
+    _uniform((1, IN, W), IN), _uniform((1, 1, W), IN)  # first layer
+    w_x, b_x = _uniform((1, IN, 2 * W), W + IN), _uniform((1, 1, 2 * W), W + IN)
+    w_h = [_uniform((1, W, W), W + IN) for _ in range(2)]
+    for j in range(2):
+        torch.testing.assert_close(net.skip[j].weight, w_x[..., j * W : (j + 1) * W], rtol=0, atol=0)
+        torch.testing.assert_close(net.skip[j].bias, b_x[..., j * W : (j + 1) * W], rtol=0, atol=0)
+        torch.testing.assert_close(net.hidden[j].weight, w_h[j], rtol=0, atol=0)
