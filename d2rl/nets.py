@@ -206,9 +206,11 @@ PRECISIONS = ("fp32", "bf16")
 def set_precision(module: nn.Module, precision: str) -> nn.Module:
     """Run the hidden layers of every trunk in ``module`` in ``precision``.
 
-    ``bf16``: autocast to bfloat16 inside the trunk's hidden layers (AMX / tensor-core matmuls, several
-    times the fp32 rate on CPUs that have them); parameters, optimiser state, the output head and every
-    loss stay fp32, so Q values and log-probabilities keep full precision. ``fp32``: plain float32.
+    ``bf16``: the hidden layers compute in bfloat16 (AMX / tensor-core matmuls, several times the fp32
+    rate on CPUs that have them), with bf16 copies of their weights that the agent's optimizer
+    refreshes once per step (``FlatParams``), or under autocast where no such copies exist (CURL);
+    parameters, optimiser state, the output head and every loss stay fp32, so Q values and
+    log-probabilities keep full precision. ``fp32``: plain float32.
     """
     if precision not in PRECISIONS:
         raise ValueError(f"unknown precision {precision!r}; valid choices: {', '.join(PRECISIONS)}")

@@ -182,9 +182,10 @@ class FlatAdam:
         self.lr, self.betas, self.eps = lr, betas, eps
         self.fused = self.master.device.type in ("cpu", "cuda")
         self.opt = torch.optim.Adam([self.master], lr=lr, betas=betas, eps=eps, fused=self.fused)
-        zeros = lambda: torch.zeros_like(self.master, memory_format=torch.preserve_format)  # noqa: E731
-        self.opt.state[self.master] = {"step": torch.zeros((), device=self.master.device),
-                                       "exp_avg": zeros(), "exp_avg_sq": zeros()}
+        if self.fused:  # the state torch's fused Adam would create on its first step, created now
+            zeros = lambda: torch.zeros_like(self.master, memory_format=torch.preserve_format)  # noqa: E731
+            self.opt.state[self.master] = {"step": torch.zeros((), device=self.master.device),
+                                           "exp_avg": zeros(), "exp_avg_sq": zeros()}
 
     def zero_grad(self) -> None:
         self.flat.zero_grad()

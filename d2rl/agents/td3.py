@@ -56,8 +56,9 @@ class TD3Params(HParams):
     update_during_start: bool = False
     """sfujim/TD3 main.py trains only from start_timesteps on."""
     precision: str = "fp32"
-    """Hidden-layer matmuls: `fp32` (the paper's), or `bf16` autocast (faster on AMX CPUs and GPUs; heads,
-    losses and optimiser stay fp32). A compute choice of ours, not the paper's."""
+    """Hidden-layer matmuls: `fp32` (the paper's), or `bf16` (faster on AMX CPUs and GPUs; bf16 weight
+    copies refreshed once per step, while the weights Adam updates, heads and losses stay fp32). A compute
+    choice of ours, not the paper's."""
 
 
 @dataclass(frozen=True)
