@@ -2,9 +2,10 @@
 
 glibc returns freed blocks above 128 KiB to the kernel (and trims the heap top) by default, so every
 activation of a SAC update (a [2, 256, 256] float tensor is 512 KiB) comes back as fresh pages, and
-each page faults on first touch: ~2,000 faults per update for 5 packed seeds
-(`python bench/bench_update.py --faults` prints them). Raising glibc's mmap and trim thresholds keeps
-those blocks in the heap for reuse. The cost is memory: the process keeps its high-water heap.
+each page faults on first touch: ~2,000 faults per update for 5 packed seeds. Raising glibc's mmap and
+trim thresholds keeps those blocks in the heap for reuse; `python bench/bench_update.py` prints the
+faults, and `--glibc-default` leaves glibc as it is. The cost is memory: the process keeps its
+high-water heap.
 """
 
 from __future__ import annotations
