@@ -57,9 +57,11 @@ def test_members_are_independent_streams():
     assert not torch.allclose(acts[0], acts[1])
 
 
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
 @pytest.mark.parametrize("algo", ["sac", "td3"])
-def test_state_dict_round_trip_is_plain_tensors(algo, tmp_path):
-    cfg = RunConfig(algo=algo, seeds=(0, 1), policy_width=8, q_width=8)
+def test_state_dict_round_trip_is_plain_tensors(algo, precision, tmp_path):
+    """A restored agent continues exactly (in bf16 too: its bf16 weight copies are rebuilt from the fp32 ones)."""
+    cfg = RunConfig(algo=algo, seeds=(0, 1), policy_width=8, q_width=8, hp=(("precision", precision),))
     a = make(cfg, (OBS,), ACT)
     a.update(batch(2))
     torch.save(a.state_dict(), tmp_path / "a.pt")
