@@ -83,8 +83,8 @@ class Matmul:
         return time.perf_counter() - t
 
 
-def make_agent(arch: str, depth: int, members: int, width: int, precision: str = "fp32"):
-    cfg = RunConfig(algo="sac", policy_arch=arch, policy_depth=depth, q_arch=arch, q_depth=depth,
+def make_agent(arch: str, depth: int, members: int, width: int, precision: str = "fp32", device: str = "cpu"):
+    cfg = RunConfig(algo="sac", policy_arch=arch, policy_depth=depth, q_arch=arch, q_depth=depth, device=device,
                     policy_width=width, q_width=width, seeds=tuple(range(members)), hp=(("precision", precision),))
     return make(cfg, (OBS,), ACT)
 

@@ -50,10 +50,10 @@ def sb3_sps(start: int, steps: int, seed: int) -> float:
 
 def ours(start: int, steps: int, seeds: tuple[int, ...], arch: str = "mlp", depth: int = 2,
          sink=None, eval_every: int | None = None, eval_episodes: int = 1,
-         precision: str = "fp32") -> tuple[float, dict]:
+         precision: str = "fp32", device: str = "cpu") -> tuple[float, dict]:
     """Per-seed env steps/s over the learning phase, and the run's time split."""
     cfg = RunConfig(algo="sac", env=f"gym:{ENV}", policy_arch=arch, policy_depth=depth, q_arch=arch, q_depth=depth,
-                    policy_width=256, q_width=256, seeds=seeds, steps=start + steps,
+                    policy_width=256, q_width=256, seeds=seeds, steps=start + steps, device=device,
                     eval_every=eval_every or start + steps, eval_episodes=eval_episodes,
                     hp=(("start_steps", start), ("batch_size", 256), ("update_during_start", False),
                         ("precision", precision)))
