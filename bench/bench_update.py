@@ -173,7 +173,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=30)
     p.add_argument("--threads", type=int, nargs="+", default=[torch.get_num_threads()])
     p.add_argument("--precision", nargs="+", default=["fp32"], choices=["fp32", "bf16"],
-                   help="bf16: hidden layers under bfloat16 autocast; its floor uses bf16 matmul rates")
+                   help="bf16: hidden layers in bfloat16; its floor uses bf16 matmul rates")
     p.add_argument("--profile", action="store_true", help="profile one mlp-2 update instead")
     p.add_argument("--glibc-default", action="store_true", help="leave glibc's allocator thresholds as they are")
     a = p.parse_args()

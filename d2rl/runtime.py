@@ -34,8 +34,7 @@ def keep_freed_memory() -> bool:
     return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
 
 
-def configure(threads: int | None = None) -> None:
-    """Set intra-op threads (``D2RL_THREADS`` if set, else ``threads``, else torch's default) and the allocator."""
-    n = int(os.environ.get("D2RL_THREADS", threads or torch.get_num_threads()))
-    torch.set_num_threads(n)
+def configure() -> None:
+    """Set intra-op threads (``D2RL_THREADS`` if set, else torch's default) and the allocator."""
+    torch.set_num_threads(int(os.environ.get("D2RL_THREADS", torch.get_num_threads())))
     keep_freed_memory()
