@@ -71,6 +71,28 @@ def use(variant: str | None) -> None:
     torch.relu_ = relu_bits if variant == "relu-bits" else TORCH_RELU_  # the trunks look it up at each call
 
 
+def lone_relu_times(members: int = 2, n: int = 200) -> str:
+    """Median us of bf16 ReLU forward and backward on one [members, 256, 256] tensor, torch's and on the bits."""
+
+    def med(f) -> float:
+        for _ in range(10):
+            f()
+        ts = []
+        for _ in range(n):
+            t = time.perf_counter()
+            f()
+            ts.append(time.perf_counter() - t)
+        return statistics.median(ts) * 1e6
+
+    h = torch.randn(members, 256, 256, dtype=torch.bfloat16).relu_()
+    g = torch.randn_like(h)
+    hi, gi = h.view(torch.int16), g.view(torch.int16)
+    tb = torch.ops.aten.threshold_backward
+    return (f"bf16 ReLU alone on [{members}, 256, 256], us: forward torch {med(lambda: h.relu_()):.1f}, bits "
+            f"{med(lambda: hi.clamp_min_(0)):.1f}; backward torch {med(lambda: tb(g, h, 0)):.1f}, bits "
+            f"{med(lambda: tb(gi, hi, 0)):.1f}")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--rounds", type=int, default=40)
@@ -80,6 +102,7 @@ def main() -> None:
     torch.set_num_threads(a.threads)
     print(f"SAC update, HalfCheetah-v5 shapes, width 256, batch 256, {a.threads} thread(s), torch {torch.__version__}, "
           f"load {os.getloadavg()[0]:.2f}; medians of {a.rounds} paired updates")
+    print(lone_relu_times())
     print(f"{'variant':<16}{'prec':>6}{'config':>12}{'plain ms':>10}{'variant ms':>12}{'ratio':>8}")
     for variant, precisions in (("relu-bits", ["bf16"]), ("bias-in-matmul", ["fp32", "bf16"])):
         for precision in precisions:
