@@ -6,7 +6,7 @@ plain, ...), and the figure is the median over rounds of t(variant) / t(plain).
 
 - ``relu-bits``: bf16 ReLU on the int16 bit pattern. A bfloat16 is negative exactly when its int16
   bits are, so ``clamp_min_(0)`` on the bits is ReLU, and its backward is ``threshold_backward`` on the
-  bits. Alone, on one [2, 256, 256] tensor, this is 4-5x faster than torch's bf16 kernels, which
+  bits. Alone, on one [2, 256, 256] tensor, this is ~3x faster than torch's bf16 kernels, which
   convert each element to fp32 and back. Inside an update, the custom autograd Function's overhead
   takes most of that back (bf16 only).
 - ``bias-in-matmul``: layers with a narrow input (the first layer, D2RL's x-terms) as
