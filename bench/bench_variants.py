@@ -31,6 +31,8 @@ from torch import Tensor
 import d2rl.nets as nets
 from d2rl import runtime
 
+PLAIN_FORWARD, TORCH_RELU_ = nets.PackedLinear.forward, torch.relu_  # the library's own, before any swap
+
 
 class ReLUBits(torch.autograd.Function):
     @staticmethod
@@ -60,9 +62,6 @@ def linear_bias_in_matmul(self: nets.PackedLinear, x: Tensor, acc: Tensor | None
     if acc is None and b is not None and x.shape[-1] < 64:
         return torch.bmm(torch.cat([x, x.new_ones(*x.shape[:-1], 1)], -1), torch.cat([w, b], -2))
     return PLAIN_FORWARD(self, x, acc)
-
-
-PLAIN_FORWARD, TORCH_RELU_ = nets.PackedLinear.forward, torch.relu_
 
 
 def use(variant: str | None) -> None:
