@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from d2rl import identity
 from d2rl.config import ALGOS, OBS_KINDS, ConfigError, RunConfig, parse_seeds, validate
 
 PAPER_WIDTH = {"gym": 256, "dmc": 1024}  # paper SAC table: 256 on Gym, 1024 on DM Control
@@ -113,7 +114,7 @@ def cmd_run(a: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from d2rl.tracking import MLflowSink
     from d2rl.train import train
 
-    ckpt_dir = Path(a.ckpt_dir) if a.ckpt_dir else Path("results/checkpoints") / cfg.trial_hash()
+    ckpt_dir = Path(a.ckpt_dir) if a.ckpt_dir else Path("results/checkpoints") / identity.trial_hash(cfg)
     if not a.resume and ckpt_dir.exists():
         shutil.rmtree(ckpt_dir)
     sink = MLflowSink(uri, a.experiment)

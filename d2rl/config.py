@@ -1,14 +1,12 @@
 """One frozen dataclass per run: the CLI, the experiment files and Ray Tune all build this object.
 
-Its hash (``member_hash``) names one (config, seed) pair, so a run can be found again in MLflow
-for skip/resume no matter how seeds were packed into processes.
+Its identity (``d2rl.identity.member_hash``, over the fully resolved run) names one (config, seed) pair,
+so a run can be found again in MLflow for skip/resume no matter how seeds were packed into processes.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -93,16 +91,6 @@ class RunConfig:
         if "hp" in d and isinstance(d["hp"], dict):
             d["hp"] = tuple(sorted(d["hp"].items()))
         return cls(**d)
-
-    def member_hash(self, seed: int) -> str:
-        """Identity of the run of one seed: same hash, same computation."""
-        d = self.for_seed(seed).to_dict()
-        blob = json.dumps(d, sort_keys=True, default=str).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
-
-    def trial_hash(self) -> str:
-        blob = json.dumps(self.to_dict(), sort_keys=True, default=str).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
 
     def arch_label(self) -> str:
         """`d2rl4` when policy and Q agree, else `pd2rl4-qmlp2` (used in run names)."""

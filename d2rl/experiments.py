@@ -10,7 +10,7 @@ packed into `cfg.seeds`.
 
     art = load("table1")
     art.trials("paper")            # 36 trials, each with 5 packed seeds
-    art.member_hashes("paper")     # {cfg.member_hash(seed): (variant label, env, seed)}
+    art.member_hashes("paper")     # {identity.member_hash(cfg, seed): (variant label, env, seed)}
     art.missing("paper")           # reasons why some trials cannot be built yet ([] = buildable)
 
 Files come from experiments/ unless `directory`, $D2RL_EXPERIMENTS_DIR (or the older $D2RL_EXPERIMENTS) or
@@ -260,11 +260,13 @@ class Artifact:
         return out
 
     def member_hashes(self, profile_name: str, seeds=None) -> dict[str, tuple[str, str, int]]:
-        """`cfg.member_hash(seed)` → (variant label, env, seed): how analysis finds this artifact's runs."""
+        """`identity.member_hash(cfg, seed)` → (variant label, env, seed): how analysis finds this artifact's runs."""
+        from d2rl import identity
+
         out = {}
         for t in self.trials(profile_name, seeds):
             for s in t.cfg.seeds:
-                out[t.cfg.member_hash(s)] = (t.variant.label, t.env, s)
+                out[identity.member_hash(t.cfg, s)] = (t.variant.label, t.env, s)
         return out
 
     def missing(self, profile_name: str) -> list[str]:

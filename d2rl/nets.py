@@ -76,6 +76,9 @@ class Trunk(nn.Module):
     """Base: subclasses define ``features`` (penultimate activations h_L); the head is linear."""
 
     arch = "base"
+    version = 1
+    """Bump when a change alters what a trunk of this architecture computes (layers, initialisation): it is part of
+    a run's identity (d2rl.identity), so runs of the old definition are reported stale and rerun."""
 
     def __init__(self, in_dim: int, out_dim: int, depth: int, width: int, members: int):
         super().__init__()

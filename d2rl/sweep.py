@@ -7,7 +7,7 @@
 Order of work: parse and validate everything (bad input: exit 2, naming the bad value and the
 choices; an artifact that cannot be built yet is refused before anything starts and its missing
 pieces are listed) → look up MLflow for runs already FINISHED (tag `config_hash` =
-`cfg.member_hash(seed)`) → pack the unfinished seeds of each grid point into one trial → probe
+`identity.member_hash(cfg, seed)`) → pack the unfinished seeds of each grid point into one trial → probe
 what the launch needs (Ray `--address`, tracking store, results folder: unreachable or unwritable
 is exit 2, in seconds, before anything is written) → create the store and experiment from the
 driver → one Ray Tune trial per packed grid point (1 CPU each, at most `--max-concurrent` at once),
@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from d2rl import identity
 from d2rl.config import ConfigError, RunConfig, parse_seeds
 from d2rl.experiments import PROFILES, Artifact, Trial, load, names
 
@@ -261,7 +262,7 @@ def make_plan(args: argparse.Namespace) -> Plan:
         runs = None
     finished = None if runs is None else {h for h, rs in runs.items() if any(st == "FINISHED" for _, st, _ in rs)}
     _pack(plan, finished, pack=not args.no_pack)
-    planned = {u.cfg.member_hash(s) for u in plan.units for s in u.cfg.seeds}
+    planned = {identity.member_hash(u.cfg, s) for u in plan.units for s in u.cfg.seeds}
     plan.stale = sorted({h for h in planned for _, st, _ in (runs or {}).get(h, []) if st == "RUNNING"})
     return plan
 
@@ -286,7 +287,7 @@ def _pack(plan: Plan, finished: set[str] | None, pack: bool) -> None:
         for t in it.trials:
             todo = []
             for s in t.cfg.seeds:
-                h = t.cfg.member_hash(s)
+                h = identity.member_hash(t.cfg, s)
                 if h in finished:
                     it.finished += 1
                 elif h in seen:
@@ -557,7 +558,7 @@ def _run_unit(config: dict, units: list[dict], tracking_uri: str, experiment: st
     cfg = RunConfig.from_dict(u["cfg"])
     try:
         sink = MLflowSink(tracking_uri, experiment)
-        out = train(cfg, sink, ckpt_dir=Path(ckpt_root) / cfg.trial_hash(), resume=True, progress=False,
+        out = train(cfg, sink, ckpt_dir=Path(ckpt_root) / identity.trial_hash(cfg), resume=True, progress=False,
                     tags=u["tags"])
     except Exception as e:  # noqa: BLE001 - train marked the runs FAILED; returned so that Tune does not retry
         import traceback
@@ -729,7 +730,7 @@ def reproduce(args: argparse.Namespace, out=None, err=None) -> int:
         print(f"{len(plan.stale)} run(s) still RUNNING from an earlier sweep that died: each resumes from its "
               "trial's checkpoint, or is replaced by a new run where none was written", file=out)
     errors = launch(plan, args, out=out)
-    hashes = {u.cfg.member_hash(s) for u in plan.units for s in u.cfg.seeds}
+    hashes = {identity.member_hash(u.cfg, s) for u in plan.units for s in u.cfg.seeds}
     try:
         runs = _runs_by_hash(plan.tracking_uri, plan.experiment, create=False) or {}
     except Exception as e:  # noqa: BLE001 - the store went away during the sweep: say so, do not crash

@@ -17,6 +17,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any, Protocol
 
+from d2rl import identity
 from d2rl.config import ConfigError, RunConfig
 
 
@@ -35,7 +36,8 @@ def run_tags(cfg: RunConfig, seed: int) -> dict[str, str]:
         "policy_arch": cfg.policy_arch, "q_arch": cfg.q_arch,
         "policy_depth": str(cfg.policy_depth), "q_depth": str(cfg.q_depth),
         "policy_width": str(cfg.policy_width), "q_width": str(cfg.q_width), "width": width,
-        "seed": str(seed), "config_hash": cfg.member_hash(seed),
+        "seed": str(seed), "config_hash": identity.member_hash(cfg, seed),
+        "point_hash": identity.point_hash(cfg, seed),
         "git_commit": git_commit(), "versions": versions(),
     }
 

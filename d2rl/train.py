@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from d2rl import agents, envs, runtime
+from d2rl import agents, envs, identity, runtime
 from d2rl.config import RunConfig, validate
 from d2rl.tracking import Sink, run_tags, write_json
 
@@ -147,7 +147,7 @@ def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: b
     ckpt = Path(ckpt_dir) / "checkpoint.pt" if ckpt_dir else None
     if resume and ckpt is not None and ckpt.exists():
         state = load_checkpoint(ckpt)
-        if state["config_hash"] != cfg.trial_hash():
+        if state["config_hash"] != identity.trial_hash(cfg):
             raise RuntimeError(f"checkpoint {ckpt} belongs to another config; remove it or use another ckpt_dir")
         agent.load_state_dict(state["agent"])
         replay.load_state_dict(state["replay"])
@@ -285,7 +285,7 @@ def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_r
             if bar is not None:
                 bar.set_postfix(eval=f"{last_eval:.1f}")
             if ckpt is not None:
-                _atomic_save({"step": step, "config_hash": cfg.trial_hash(), "agent": agent.state_dict(),
+                _atomic_save({"step": step, "config_hash": identity.trial_hash(cfg), "agent": agent.state_dict(),
                               "replay": replay.state_dict(), "run_ids": list(run_ids), "resets": resets,
                               "action_rngs": [r.bit_generator.state for r in action_rngs]}, ckpt)
         if bar is not None:

@@ -27,7 +27,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from d2rl import cli, sweep
+from d2rl import cli, identity, sweep
 from d2rl import experiments as E
 from d2rl.config import RunConfig
 
@@ -151,7 +151,7 @@ def grid_hashes(exp_dir: Path, name: str) -> dict[str, tuple[str, str, int]]:
 
 
 def trial_ckpt(results: Path, cfg: RunConfig) -> Path:
-    return results / "checkpoints" / cfg.trial_hash() / "checkpoint.pt"
+    return results / "checkpoints" / identity.trial_hash(cfg) / "checkpoint.pt"
 
 
 def db_runs(db: Path) -> list[tuple[str, str, str, str]]:
@@ -571,7 +571,7 @@ def test_checkpoint_with_code_is_refused_and_runs_nothing(tmp_path):
                     hp=(("batch_size", 16), ("start_steps", 50)))
     ck = tmp_path / "ck"
     ck.mkdir()
-    torch.save({"step": 50, "config_hash": cfg.trial_hash(), "agent": Evil()}, ck / "checkpoint.pt")
+    torch.save({"step": 50, "config_hash": identity.trial_hash(cfg), "agent": Evil()}, ck / "checkpoint.pt")
     with pytest.raises(Exception, match="Weights only load failed|Unsupported global"):
         train(cfg, MemorySink(), ckpt_dir=ck, progress=False)
     assert not marker.exists()
@@ -665,7 +665,7 @@ def test_kill_sweep_driver_then_rerun_gives_exactly_the_grid(tmp_path, scope):
     trials = E.load("figure91", exp).trials("smoke")
     assert [t.env for t in trials] == [short] * 3 + [long_env] * 3
     grid = grid_hashes(exp, "figure91")
-    queued = {t.cfg.member_hash(0) for t in trials[4:]}  # start only when a slot of the 4 frees
+    queued = {identity.member_hash(t.cfg, 0) for t in trials[4:]}  # start only when a slot of the 4 frees
     db = results / "mlflow.db"
     cmd = reproduce_cmd("91", exp, results, "--max-concurrent", "4", "--cpus", "4")
 
@@ -682,7 +682,7 @@ def test_kill_sweep_driver_then_rerun_gives_exactly_the_grid(tmp_path, scope):
     scope.kill_group(p)
     orphans = scope.kill_leftovers()  # Ray workers live in their own process groups
     at_kill = [r for r in db_runs(db) if r[2] == "active"]
-    ckpt_at_kill = {t.cfg.member_hash(0): trial_ckpt(results, t.cfg).exists() for t in trials}
+    ckpt_at_kill = {identity.member_hash(t.cfg, 0): trial_ckpt(results, t.cfg).exists() for t in trials}
     finished = {h: rid for rid, st, _, h in at_kill if st == "FINISHED"}
     running = {h: rid for rid, st, _, h in at_kill if st == "RUNNING"}
     assert finished and running, at_kill
@@ -713,7 +713,7 @@ def test_kill_sweep_driver_then_rerun_gives_exactly_the_grid(tmp_path, scope):
     assert sorted(by_hash) == sorted(grid) and all(len(v) == 1 for v in by_hash.values()), by_hash
     assert all(r.info.status == "FINISHED" for r in active)
     for h, (r,) in by_hash.items():
-        t = next(t for t in trials if t.cfg.member_hash(0) == h)
+        t = next(t for t in trials if identity.member_hash(t.cfg, 0) == h)
         check_complete(histories(client, r.info.run_id), t.cfg.steps, t.cfg.eval_every)
         if h in finished:  # untouched: same id, same end, same points (values and timestamps)
             assert r.info.run_id == finished[h]
@@ -901,7 +901,7 @@ def test_fresh_start_retires_unfinished_runs_and_never_touches_finished(tmp_uri)
     from d2rl.tracking import MLflowSink
 
     cfg = RunConfig(seeds=(0,), steps=10)
-    h = cfg.member_hash(0)
+    h = identity.member_hash(cfg, 0)
     sink = MLflowSink(tmp_uri, "t")
     exp_id = sink.experiment_id()
     c = sink.client

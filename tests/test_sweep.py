@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from d2rl import experiments as E
-from d2rl import sweep
+from d2rl import identity, sweep
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -107,16 +107,17 @@ def test_skips_finished_and_packs_the_rest(tmp_path):
     by_label = {t.variant.label: t for t in f2.trials("paper")}
     done = [(by_label["MLP-2"], s) for s in range(5)] + [(by_label["MLP-1"], 0), (by_label["MLP-1"], 1)]
     for t, s in done:
-        run = client.create_run(exp, tags={"config_hash": t.cfg.member_hash(s)})
+        run = client.create_run(exp, tags={"config_hash": identity.member_hash(t.cfg, s)})
         client.set_terminated(run.info.run_id, "FINISHED")
-    failed = client.create_run(exp, tags={"config_hash": by_label["MLP-4"].cfg.member_hash(0)})
+    failed = client.create_run(exp, tags={"config_hash": identity.member_hash(by_label["MLP-4"].cfg, 0)})
     client.set_terminated(failed.info.run_id, "FAILED")
     args = _parse(["--figure", "2", "--profile", "paper", "--dry-run", "--results-dir", str(tmp_path / "results")])
     plan = sweep.make_plan(args)
     units = {u.trial.variant.label: u.cfg.seeds for u in plan.units}
     assert "MLP-2" not in units and units["MLP-1"] == (2, 3, 4) and units["MLP-4"] == (0, 1, 2, 3, 4)
     assert plan.items[0].finished == 7
-    reasons = sweep.failed_runs(plan, {by_label["MLP-4"].cfg.member_hash(0), by_label["MLP-2"].cfg.member_hash(0)})
+    reasons = sweep.failed_runs(plan, {identity.member_hash(by_label["MLP-4"].cfg, 0),
+                                       identity.member_hash(by_label["MLP-2"].cfg, 0)})
     assert [r[1] for r in reasons] == [failed.info.run_id]
 
 

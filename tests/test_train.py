@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from d2rl import identity
 from d2rl.config import RunConfig
 from d2rl.tracking import MemorySink, MLflowSink
 from d2rl.train import load_checkpoint, train
@@ -51,7 +52,7 @@ def test_metrics_and_tags(tmp_path):
               "srank/policy_weights"):
         assert n in names, n
     assert sink.tags[1]["seed"] == "1" and sink.tags[0]["artifact"] == "x"
-    assert sink.tags[0]["config_hash"] == TINY.member_hash(0) != TINY.member_hash(1)
+    assert sink.tags[0]["config_hash"] == identity.member_hash(TINY, 0) != identity.member_hash(TINY, 1)
     assert [o["status"] for o in out] == ["FINISHED", "FINISHED"]
     assert sink.artifacts[0] == ["weights.safetensors", "config.json"]
     assert sink.params["hp.batch_size"] == 32 and sink.params["cfg.algo"] == "sac"

@@ -1,0 +1,86 @@
+"""What a run computes, as a hash: the key that skip, resume and analysis find a run by.
+
+A run's identity covers the fully resolved run, not only what was declared: the declared settings,
+every hyperparameter after defaults are filled in, each trunk architecture's definition version and
+the environment as built (family, id, version, action repeat, episode length, observation
+settings). Change a default anywhere in that chain and the old runs no longer match: `reproduce`
+reports them stale, runs the new configuration and tags the old runs `superseded`.
+
+    member_hash(cfg, seed)  # MLflow tag `config_hash`: one (resolved config, seed) run
+    point_hash(cfg, seed)   # MLflow tag `point_hash`: the declared settings only, which finds the
+                            # runs an identity change supersedes (a run logged before this module
+                            # existed carries it as its `config_hash`)
+    trial_hash(cfg)         # a packed trial (all seeds): the checkpoint's key
+
+This module sits above config, agents, envs and nets (it imports them; none of them imports it).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from functools import lru_cache
+from typing import Any
+
+from d2rl import agents, envs, nets
+from d2rl.config import RunConfig
+
+SCHEMA = 1
+"""Bump when the training code changes what a run computes in a way no setting below records."""
+
+
+def _digest(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _declared(cfg: RunConfig) -> dict[str, Any]:
+    d = cfg.to_dict()
+    d.pop("seeds")
+    return d
+
+
+@lru_cache(maxsize=4096)
+def _resolved(declared_json: str) -> str:
+    cfg = RunConfig.from_dict(json.loads(declared_json))
+    resolved = {
+        "schema": SCHEMA,
+        "declared": _declared(cfg),
+        "hp": agents.hp_class(cfg.algo).resolve(cfg.hp_dict).to_dict(),
+        "nets": {role: [getattr(cfg, f"{role}_arch"), nets.ARCHS[getattr(cfg, f"{role}_arch")].version]
+                 for role in ("policy", "q")},
+        "env": envs.describe(cfg.env, cfg.obs, cfg.action_repeat, **env_settings(cfg)),
+    }
+    return json.dumps(resolved, sort_keys=True, default=str)
+
+
+def env_settings(cfg: RunConfig) -> dict[str, Any]:
+    """The keyword settings of `envs.make`/`envs.describe` that a RunConfig carries besides env, obs and repeat."""
+    return {"render_quality": cfg.render_quality} if hasattr(cfg, "render_quality") else {}
+
+
+def resolved(cfg: RunConfig) -> dict[str, Any]:
+    """The fully resolved run (without seeds): what the identity hashes; logged as `identity.json`."""
+    return json.loads(_resolved(json.dumps(_declared(cfg), sort_keys=True, default=str)))
+
+
+def member_hash(cfg: RunConfig, seed: int) -> str:
+    """Identity of the run of one seed: same hash, same computation."""
+    return _digest({"resolved": resolved(cfg), "seed": int(seed)})
+
+
+def trial_hash(cfg: RunConfig) -> str:
+    """Identity of a packed trial (all its seeds, in order): the key of its checkpoint."""
+    return _digest({"resolved": resolved(cfg), "seeds": [int(s) for s in cfg.seeds]})
+
+
+LATER_SETTINGS = ("render_quality",)
+"""RunConfig fields added after the first `config_hash`es were logged: left out of `point_hash` so that it still
+finds the runs those older versions logged (their identity then differs, so they are stale)."""
+
+
+def point_hash(cfg: RunConfig, seed: int) -> str:
+    """The declared settings of one seed's run, defaults unresolved (the pre-identity `config_hash`)."""
+    d = cfg.for_seed(seed).to_dict()
+    for name in LATER_SETTINGS:
+        d.pop(name, None)
+    return _digest(d)
