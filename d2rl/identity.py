@@ -23,7 +23,7 @@ from functools import lru_cache
 from typing import Any
 
 from d2rl import agents, envs, nets
-from d2rl.config import RunConfig
+from d2rl.config import ConfigError, RunConfig
 
 SCHEMA = 1
 """Bump when the training code changes what a run computes in a way no setting below records."""
@@ -42,14 +42,19 @@ def _declared(cfg: RunConfig) -> dict[str, Any]:
 @lru_cache(maxsize=4096)
 def _resolved(declared_json: str) -> str:
     cfg = RunConfig.from_dict(json.loads(declared_json))
-    resolved = {
-        "schema": SCHEMA,
-        "declared": _declared(cfg),
-        "hp": agents.hp_class(cfg.algo).resolve(cfg.hp_dict).to_dict(),
-        "nets": {role: [getattr(cfg, f"{role}_arch"), nets.ARCHS[getattr(cfg, f"{role}_arch")].version]
-                 for role in ("policy", "q")},
-        "env": envs.describe(cfg.env, cfg.obs, cfg.action_repeat, **env_settings(cfg)),
-    }
+    resolved = {"schema": SCHEMA, "declared": _declared(cfg)}
+    # A part that is not built yet (an algorithm, an architecture, an environment family) has no defaults to
+    # resolve: it is keyed by its name alone, and no run of it can exist until it is built (which changes the key).
+    try:
+        resolved["hp"] = agents.hp_class(cfg.algo).resolve(cfg.hp_dict).to_dict()
+    except ConfigError:
+        resolved["hp"] = {"unbuilt": cfg.algo}
+    resolved["nets"] = {role: [arch, nets.ARCHS[arch].version if arch in nets.ARCHS else "unbuilt"]
+                        for role in ("policy", "q") for arch in [getattr(cfg, f"{role}_arch")]}
+    try:
+        resolved["env"] = envs.describe(cfg.env, cfg.obs, cfg.action_repeat, **env_settings(cfg))
+    except ConfigError:
+        resolved["env"] = {"unbuilt": cfg.env}
     return json.dumps(resolved, sort_keys=True, default=str)
 
 
