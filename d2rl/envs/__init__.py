@@ -1,7 +1,8 @@
 """Environments: one `make(spec, seed)` for every family, Gymnasium-style envs out.
 
 A spec is `<family>:<id>`: `gym:HalfCheetah-v5` (any registered Gymnasium id) or
-`dmc:cheetah-run` (our own wrapper over `dm_control.suite`). Every env takes actions in
+`dmc:cheetah-run` (our own wrapper over `dm_control.suite`) or `rwrl:walker-walk-easy` (the Real-World RL
+suite's combined challenge easy, medium or hard over a dm_control task: d2rl.envs.rwrl). Every env takes actions in
 [-1, 1] (rescaled to its bounds), gives flat float32 state observations or uint8 pixel stacks
 `[3 * frame_stack, H, W]` (newest frame last), and seeds its first `reset()` from `seed`.
 
@@ -23,10 +24,10 @@ import gymnasium as gym
 
 from d2rl.config import OBS_KINDS, ConfigError
 
-FAMILIES = ("gym", "dmc")
-"""Families that `make` builds."""
-PLANNED_FAMILIES = ("fetch", "antmaze", "manip", "rwrl", "robosuite")
-"""Families the paper needs (Figures 5, 7; Table 2) that are declared but not built yet."""
+FAMILIES = ("gym", "dmc", "rwrl")
+"""Families that `make` builds (`rwrl:<domain>-<task>-<level>`: d2rl.envs.rwrl)."""
+PLANNED_FAMILIES = ("fetch", "antmaze", "manip", "robosuite")
+"""Families the paper needs (Figures 5, 7) that are declared but not built yet."""
 RENDER_QUALITIES = ("fast", "paper")
 """`fast`: no shadows, no multisampling (about 4x faster on CPU); `paper`: dm_control defaults."""
 
@@ -85,6 +86,10 @@ def check_spec(spec: str, obs: str = "states") -> tuple[str, str]:
                 f"obs 'pixels' is not supported for gym environments ({spec!r}); "
                 "use obs 'states', or a dmc:<domain>-<task> spec for pixels"
             )
+    elif family == "rwrl":
+        from d2rl.envs.rwrl import parse_id
+
+        parse_id(env_id, obs)
     else:
         tasks = _dmc_tasks()
         if env_id not in tasks:
@@ -135,6 +140,10 @@ def make(
         from d2rl.envs.gym_env import GymAdapter
 
         return GymAdapter(env_id, seed, action_repeat=repeat)
+    if family == "rwrl":
+        from d2rl.envs import rwrl
+
+        return rwrl.make(env_id, seed, action_repeat=repeat)
     from d2rl.envs.dmc import DMCEnv
 
     env = DMCEnv(
@@ -175,7 +184,7 @@ def describe(
         from d2rl.envs.dmc import PIXEL_CAMERA, dm_control_version, step_limit
 
         version = dm_control_version()
-        limit = step_limit(env_id)
+        limit = step_limit(env_id.rsplit("-", 1)[0] if family == "rwrl" else env_id)
         backend = f"dm-control=={version}"
     out: dict[str, str | int] = {
         "env_family": family,
@@ -193,6 +202,10 @@ def describe(
             "env_image_size": image_size,
             "env_frame_stack": frame_stack,
         }
+    if family == "rwrl":
+        from d2rl.envs import rwrl
+
+        out |= rwrl.describe(env_id)
     return out
 
 
