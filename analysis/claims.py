@@ -1,9 +1,10 @@
 """Verdicts on the paper's claims (docs: paper-matrix.md, "Paper claims to test"), from the intervals.
 
 Each claim is tested by the artifacts that declare it (``Artifact.claims``). A claim is broken into
-sub-tests (a probability of improvement, or two intervals that should separate); the claim is
-`supported` only when every sub-test is, `not supported` when any sub-test is reversed, and
-otherwise `inconclusive at this budget`. No verdict is more confident than its intervals.
+sub-tests (a probability of improvement, or a normalised score difference, each an interval against
+its null); the claim is `supported` only when every sub-test is, `not supported` when any sub-test is
+reversed, and otherwise `inconclusive`, with the interval and the seeds the measured variance says would
+decide it. Every verdict states the budget it holds at. No verdict is more confident than its intervals.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import Any
 import pandas as pd
 
 from analysis import stats
-from analysis.select import budget, env_label, missing, score_step_of, select
+from analysis.select import budget, env_label, failures, missing, score_step_of, select
 from analysis.stats import INCONCLUSIVE, NOT_SUPPORTED, NOT_TESTED, SUPPORTED, Comparison
 
 CLAIMS: dict[int, str] = {
@@ -32,12 +33,6 @@ CLAIMS: dict[int, str] = {
     9: "D2RL helps on manipulation and hierarchical tasks (Figures 5, 7).",
 }
 SRANK_METRICS = ("srank/policy_features", "srank/policy_weights", "srank/q_features", "srank/q_weights")
-
-
-@dataclass
-class SubTest:
-    text: str
-    verdict: str
 
 
 @dataclass
@@ -111,17 +106,27 @@ def dense_pairs(artifact: Any) -> list[tuple[str, str]]:
 # ---- per-claim sub-tests ----------------------------------------------------------------------
 @dataclass
 class Context:
-    """What a claim test needs about one artifact."""
+    """What a claim test needs about one artifact (``pool``: every artifact's context, for claims that
+    compare across artifacts, as claim 8 does with Figure 2)."""
 
     artifact: Any
     profile: str
     sel: pd.DataFrame
     reps: int
+    failed: pd.DataFrame = field(default_factory=pd.DataFrame)
+    miss: pd.DataFrame = field(default_factory=pd.DataFrame)
+    pool: dict[str, Context] = field(default_factory=dict)
     _cache: dict = field(default_factory=dict)
 
     @property
     def prof(self) -> Any:
         return self.artifact.profile(self.profile)
+
+    @property
+    def members(self) -> dict[str, tuple[str, str, int]]:
+        if "members" not in self._cache:
+            self._cache["members"] = self.artifact.member_hashes(self.profile)
+        return self._cache["members"]
 
     @property
     def final(self) -> int | None:
@@ -133,10 +138,15 @@ class Context:
     def steps(self) -> list[int]:
         return sorted(score_step_of(self.prof))
 
+    @property
+    def budget(self) -> str:
+        return budget(self.sel).short()
+
     def scores(self, step: int | None, metric: str | None = None) -> pd.DataFrame:
         key = ("scores", step, metric or self.artifact.metric)
         if key not in self._cache:
-            self._cache[key] = stats.artifact_scores(self.sel, self.artifact, self.profile, step, key[2])
+            self._cache[key] = stats.artifact_scores(self.sel, self.artifact, self.profile, step, key[2],
+                                                     failed=self.failed)
         return self._cache[key]
 
     def poi(self, x: str, y: str, step: int | None, metric: str | None = None) -> Comparison:
@@ -150,8 +160,106 @@ class Context:
         return c if (a, b) == (x, y) else stats.flip(c)
 
 
-def _sub(c: Comparison, prefix: str = "") -> SubTest:
-    return SubTest(f"{prefix}{c.text()}", c.verdict)
+@dataclass(frozen=True)
+class Coverage:
+    """How many of the declared runs behind a sub-test are missing (and why) or FAILED."""
+
+    declared: int = 0
+    missing: int = 0
+    failed: int = 0
+    reasons: tuple[tuple[str, int], ...] = ()
+
+    def __add__(self, o: Coverage) -> Coverage:
+        r: dict[str, int] = dict(self.reasons)
+        for k, n in o.reasons:
+            r[k] = r.get(k, 0) + n
+        return Coverage(self.declared + o.declared, self.missing + o.missing, self.failed + o.failed,
+                        tuple(r.items()))
+
+    def text(self) -> str:
+        parts = []
+        if self.missing:
+            why = "; ".join(f"{n} × {r}" for r, n in self.reasons)
+            parts.append(f"{self.missing} of {self.declared} declared runs missing ({why})")
+        if self.failed:
+            parts.append(f"{self.failed} FAILED run{'s' if self.failed > 1 else ''} counted as "
+                         "failures (the lowest score of their environment)")
+        return "; ".join(parts)
+
+
+def _short_reason(reason: str) -> str:
+    """`run abc: run status RUNNING; run def: ...` -> `run status RUNNING` (the first run's reason)."""
+    first = str(reason).split("; ")[0]
+    return first.split(": ", 1)[1] if first.startswith("run ") and ": " in first else first
+
+
+def coverage(ctx: Context, sc: pd.DataFrame, variants: list[str], step: int | None) -> Coverage:
+    members = [m for m in ctx.members.values() if m[0] in variants]
+    scored = {(r.variant, r.env, int(r.seed)) for r in sc.itertuples() if not r.failed}
+    failed = {(r.variant, r.env, int(r.seed)) for r in sc.itertuples() if r.failed}
+    why: dict[tuple, str] = {}
+    if not ctx.miss.empty:
+        why = {(r.variant, r.env, int(r.seed)): _short_reason(r.reason) for r in ctx.miss.itertuples()}
+    reasons: dict[str, int] = {}
+    n_missing = n_failed = 0
+    for v, e, s in members:
+        key = (v, e, int(s))
+        if key in scored:
+            continue
+        if key in failed:
+            n_failed += 1
+            continue
+        n_missing += 1
+        r = why.get(key, f"finished, but no evaluation at {stats.step_text(step)}")
+        reasons[r] = reasons.get(r, 0) + 1
+    return Coverage(len(members), n_missing, n_failed, tuple(reasons.items()))
+
+
+@dataclass
+class SubTest:
+    """One interval tested against its null: a probability of improvement (null 0.5) or a normalised
+    score difference (null 0)."""
+
+    text: str
+    verdict: str
+    interval: stats.Interval | None = None
+    null: float = 0.5
+    n: int = 0
+    """Fewest seeds per cell behind the interval."""
+    kind: str = "poi"
+    """How rliable draws it: `poi` (plot_probability_of_improvement) or `diff` (plot_interval_estimates)."""
+    label: str = ""
+    """Short name: `X,Y` for a POI, the quantity for a difference."""
+    budget: str = ""
+    cover: Coverage = field(default_factory=Coverage)
+
+    @property
+    def needed(self) -> int | None:
+        """Seeds per cell that the measured variance says would decide an inconclusive sub-test."""
+        if self.verdict != INCONCLUSIVE:
+            return None
+        return stats.seeds_to_decide(self.interval, self.null, self.n)
+
+    def decide_text(self) -> str:
+        if self.verdict != INCONCLUSIVE or self.interval is None:
+            return ""
+        n = self.needed
+        if n is None:
+            return (f"its estimate sits on {self.null:g}, so no number of seeds decides it at this effect size "
+                    f"({self.n} seeds per cell now)")
+        return f"about {n} seeds per cell would decide it at the measured variance ({self.n} now)"
+
+    def line(self) -> str:
+        extra = [t for t in (self.decide_text(), self.cover.text()) if t]
+        return self.text + (f" ({'; '.join(extra)})" if extra else "")
+
+
+def _sub(c: Comparison, ctx: Context, prefix: str = "") -> SubTest:
+    sc = ctx.scores(c.step, c.metric)
+    step = f" @ {c.step:,}" if c.step is not None and len(ctx.steps) > 1 else ""
+    metric = f" [{c.metric}]" if c.metric != ctx.artifact.metric else ""
+    return SubTest(f"{prefix}{c.text()}", c.verdict, c.poi, 0.5, c.n, "poi", f"{c.x}{step}{metric},{c.y}",
+                   ctx.budget, coverage(ctx, sc, [c.x, c.y], c.step))
 
 
 def _missing_variant(what: str, ctx: Context) -> SubTest:
@@ -159,7 +267,14 @@ def _missing_variant(what: str, ctx: Context) -> SubTest:
 
 
 def tests_dense(ctx: Context) -> list[SubTest]:
-    return [_sub(ctx.poi(t, b, ctx.final)) for t, b in dense_pairs(ctx.artifact)]
+    return [_sub(ctx.poi(t, b, ctx.final), ctx) for t, b in dense_pairs(ctx.artifact)]
+
+
+def tests_declared(ctx: Context) -> list[SubTest]:
+    """Claim 9: each declared comparison [baseline, treatment] as labelled (Figure 5's HER pair has a
+    depth-3 baseline, so matching by architecture would drop it)."""
+    pairs = list(getattr(ctx.artifact, "comparisons", None) or [(ctx.artifact.baseline, ctx.artifact.treatment)])
+    return [_sub(ctx.poi(t, b, ctx.final), ctx) for b, t in pairs]
 
 
 def tests_claim1(ctx: Context) -> list[SubTest]:
@@ -167,25 +282,67 @@ def tests_claim1(ctx: Context) -> list[SubTest]:
             if v.policy_arch == v.q_arch == "mlp" and v.policy_depth == v.q_depth}
     if 2 not in mlps or len(mlps) < 2:
         return [_missing_variant("an MLP of depth 2 plus another MLP depth", ctx)]
-    return [_sub(ctx.poi(mlps[2], mlps[d], ctx.final)) for d in sorted(mlps) if d != 2]
+    return [_sub(ctx.poi(mlps[2], mlps[d], ctx.final), ctx) for d in sorted(mlps) if d != 2]
+
+
+def _arrays(sc: pd.DataFrame, variant: str, envs: list[str]) -> list:
+    return stats.per_env(sc, variant, envs)
+
+
+def _diff_sub(text: str, iv: stats.Interval | None, n: int, label: str, budget_: str, cover: Coverage) -> SubTest:
+    v = stats.interval_verdict(iv, 0.0, n)
+    body = f"{iv.text(3)}" if iv is not None else "no data"
+    note = f"; fewer than {stats.MIN_SEEDS} seeds: no verdict" if iv is not None and n < stats.MIN_SEEDS else ""
+    return SubTest(f"{text}: {body}{note} → {v}", v, iv, 0.0, n, "diff", label, budget_, cover)
 
 
 def tests_claim3(ctx: Context) -> list[SubTest]:
+    """Normalised score difference D2RL − baseline at the first and the last score step (100K, 500K), each
+    with a bootstrap interval, and the difference of the two differences (paired by run) for "most at 100K".
+
+    Scores are min–max normalised per environment over every run of the artifact at both steps together,
+    so that the two gains are on one scale (a probability of improvement saturates at 1 and could not rank
+    two clear wins)."""
     first, last = ctx.steps[0], ctx.steps[-1]
+    both = pd.concat([ctx.scores(first).assign(at=first), ctx.scores(last).assign(at=last)], ignore_index=True)
+    both = stats.normalize(both.drop(columns="norm"), by=["env"])
     out = []
     for t, b in dense_pairs(ctx.artifact):
-        early = ctx.poi(t, b, first)
-        out.append(_sub(early))
-        if last != first:
-            late = ctx.poi(t, b, last)
-            v = stats.separation_verdict(early.poi, late.poi)
-            if v != NOT_TESTED and min(early.n_x, early.n_y, late.n_x, late.n_y) < stats.MIN_SEEDS:
-                v = INCONCLUSIVE
-            late_txt = late.poi.text() if late.poi else "no data"
-            early_txt = early.poi.text() if early.poi else "no data"
-            out.append(SubTest(f"largest gain at the earliest score step: P({t} > {b}) at {first:,} "
-                               f"{early_txt} above the one at {last:,} {late_txt} (intervals must "
-                               f"separate) → {v}", v))
+        cover = coverage(ctx, ctx.scores(first), [t, b], first) + coverage(ctx, ctx.scores(last), [t, b], last)
+        gains = {}
+        for step in sorted({first, last}):
+            sc = both[both["at"] == step]
+            envs = sorted(set(sc[sc["variant"] == t]["env"]) & set(sc[sc["variant"] == b]["env"]))
+            if not envs:
+                out.append(SubTest(f"gain of {t} over {b} at {step:,}: no environment has scores for both",
+                                   NOT_TESTED))
+                continue
+            xs, ys = _arrays(sc, t, envs), _arrays(sc, b, envs)
+            iv = stats.bootstrap({"x": xs, "y": ys}, lambda s: stats.mean_stat(s["x"]) - stats.mean_stat(s["y"]),
+                                 ctx.reps)
+            n = min(len(a) for a in xs + ys)
+            gains[step] = iv
+            out.append(_diff_sub(f"normalised score difference {t} − {b} at {step:,} steps over {len(envs)} env(s)",
+                                 iv, n, f"{t} − {b} @ {step:,}", ctx.budget, cover))
+        if first == last or len(gains) < 2:
+            continue
+        # paired: a run's two scores stay together in the resample
+        wide = both.pivot_table(index=["variant", "env", "seed"], columns="at", values="norm").dropna().reset_index()
+        envs = sorted(set(wide[wide["variant"] == t]["env"]) & set(wide[wide["variant"] == b]["env"]))
+        if not envs:
+            continue
+
+        def stat(s: stats.Samples) -> Any:
+            g_first = stats.mean_stat([a[..., 0] for a in s["x"]]) - stats.mean_stat([a[..., 0] for a in s["y"]])
+            g_last = stats.mean_stat([a[..., 1] for a in s["x"]]) - stats.mean_stat([a[..., 1] for a in s["y"]])
+            return g_first - g_last
+
+        xs, ys = ([wide[(wide["variant"] == v) & (wide["env"] == e)][[first, last]].to_numpy(float) for e in envs]
+                  for v in (t, b))
+        iv = stats.bootstrap({"x": xs, "y": ys}, stat, ctx.reps)
+        out.append(_diff_sub(f"largest gain at the earliest score step: ({t} − {b} at {first:,}) − ({t} − {b} at "
+                             f"{last:,}), paired by run", iv, min(len(a) for a in xs + ys),
+                             f"gain @ {first:,} − gain @ {last:,}", ctx.budget, cover))
     return out
 
 
@@ -197,7 +354,7 @@ def tests_claim4(ctx: Context) -> list[SubTest]:
         res = find(g, policy=("resnet", t_arch[1]), q=("resnet", t_arch[3])) or find(
             g, policy=("resnet", None), q=("resnet", None))
         if dense and res:
-            out += [_sub(ctx.poi(dense, res, s)) for s in ctx.steps]
+            out += [_sub(ctx.poi(dense, res, s), ctx) for s in ctx.steps]
     return out or [_missing_variant("a ResNet beside the D2RL variant", ctx)]
 
 
@@ -228,12 +385,14 @@ def tests_claim5(ctx: Context) -> list[SubTest]:
                                      "value": float(med[seed] - easy[seed])})
             change = stats.normalize(pd.DataFrame(rows, columns=["variant", "env", "seed", "value"]))
             c = stats.poi(change, t, b, "medium − easy score (same seed)", step, reps=ctx.reps)
-            out.append(_sub(c, "smaller loss from easy to medium: "))
+            sub = _sub(c, ctx, "smaller loss from easy to medium: ")
+            sub.cover = coverage(ctx, sc, [t, b], step)
+            out.append(sub)
     return out
 
 
 def tests_claim6(ctx: Context) -> list[SubTest]:
-    return [_sub(ctx.poi(t, b, ctx.final, m)) for m in SRANK_METRICS for t, b in dense_pairs(ctx.artifact)]
+    return [_sub(ctx.poi(t, b, ctx.final, m), ctx) for m in SRANK_METRICS for t, b in dense_pairs(ctx.artifact)]
 
 
 def tests_claim7(ctx: Context) -> list[SubTest]:
@@ -242,25 +401,79 @@ def tests_claim7(ctx: Context) -> list[SubTest]:
     q_only = find(vs, policy=("mlp", None), q=("d2rl", None))
     pol_only = find(vs, policy=("d2rl", None), q=("mlp", None))
     pairs = [(both, pol_only), (both, q_only), (q_only, pol_only)]
-    out = [_sub(ctx.poi(x, y, ctx.final)) for x, y in pairs if x and y]
+    out = [_sub(ctx.poi(x, y, ctx.final), ctx) for x, y in pairs if x and y]
     if len(out) < len(pairs):
         out.append(_missing_variant("one of D2RL on both / Q only / policy only", ctx))
     return out
 
 
+def _same_kind(a: Any, b: Any) -> bool:
+    return (a.algo, a.obs) == (b.algo, b.obs)
+
+
+def mlp_depth_reference(ctx: Context, like: Any) -> tuple[Context, str, str] | None:
+    """The artifact (Figure 2) holding MLP-2 and MLP-8 of the same algorithm and observations as ``like``,
+    on one of ``ctx``'s environments: (its context, MLP-2 label, MLP-8 label)."""
+    for other in ctx.pool.values():
+        vs = [v for v in other.artifact.variants if _same_kind(v, like)]
+        m2 = find(vs, policy=("mlp", 2), q=("mlp", 2))
+        m8 = find(vs, policy=("mlp", 8), q=("mlp", 8))
+        if m2 and m8 and set(other.artifact.envs) & set(ctx.artifact.envs):
+            return other, m2, m8
+    return None
+
+
 def tests_claim8(ctx: Context) -> list[SubTest]:
+    """"Only moderately worse": the drop from D2RL-4 to D2RL-8 is smaller than the drop from MLP-2 to
+    MLP-8 (Figure 2's runs). Tested as (MLP-2 − MLP-8) − (D2RL-4 − D2RL-8) > 0 on scores min–max
+    normalised per environment over the four variants together, with a bootstrap interval. A collapse of
+    D2RL-8 makes its drop as large as MLP's or larger, so it cannot support the claim."""
     vs = ctx.artifact.variants
     d4 = find(vs, policy=("d2rl", 4), q=("d2rl", 4))
     d8 = find(vs, policy=("d2rl", 8), q=("d2rl", 8))
     if not (d4 and d8):
         return [_missing_variant("D2RL depth 4 and depth 8", ctx)]
-    c = ctx.poi(d4, d8, ctx.final)
-    return [_sub(c, "direction only (the paper gives no threshold for 'moderately'; see the IQMs): ")]
+    ref = mlp_depth_reference(ctx, _variant(ctx.artifact, d4))
+    if ref is None:
+        return [SubTest(f"{ctx.artifact.name}: needs the MLP-2 and MLP-8 runs of a depth sweep (Figure 2) on the "
+                        "same environment; none is declared beside it", NOT_TESTED)]
+    rctx, m2, m8 = ref
+    if rctx.sel.empty:
+        return [SubTest(f"{ctx.artifact.name}: the MLP-2 → MLP-8 drop comes from {rctx.artifact.name}, which has "
+                        "no finished runs", NOT_TESTED)]
+    sd = ctx.scores(ctx.final)
+    sm = rctx.scores(rctx.final)
+    sd = sd[sd["variant"].isin([d4, d8])].assign(group=lambda d: ctx.artifact.name + ":" + d["variant"])
+    sm = sm[sm["variant"].isin([m2, m8])].assign(group=lambda d: rctx.artifact.name + ":" + d["variant"])
+    both = stats.normalize(pd.concat([sd, sm], ignore_index=True).drop(columns="norm"), by=["env"])
+    keys = {"d4": f"{ctx.artifact.name}:{d4}", "d8": f"{ctx.artifact.name}:{d8}",
+            "m2": f"{rctx.artifact.name}:{m2}", "m8": f"{rctx.artifact.name}:{m8}"}
+    envs = sorted(set.intersection(*(set(both[both["group"] == g]["env"]) for g in keys.values())))
+    cover = coverage(ctx, ctx.scores(ctx.final), [d4, d8], ctx.final) + coverage(rctx, rctx.scores(rctx.final),
+                                                                                   [m2, m8], rctx.final)
+    budgets = f"{ctx.artifact.name}: {ctx.budget}; {rctx.artifact.name}: {rctx.budget}"
+    what = (f"drop {m2} → {m8} ({rctx.artifact.name}) minus drop {d4} → {d8} ({ctx.artifact.name}), "
+            "normalised score at each artifact's final step")
+    if not envs:
+        return [SubTest(f"{what}: no environment has scores for all four", NOT_TESTED, budget=budgets, cover=cover)]
+    samples = {k: [both[(both["group"] == g) & (both["env"] == e)].sort_values("seed")["norm"].to_numpy(float)
+                   for e in envs] for k, g in keys.items()}
+
+    def stat(s: stats.Samples) -> Any:
+        m = {k: stats.mean_stat(v) for k, v in s.items()}
+        return (m["m2"] - m["m8"]) - (m["d4"] - m["d8"])
+
+    iv = stats.bootstrap(samples, stat, ctx.reps)
+    n = min(len(a) for v in samples.values() for a in v)
+    steps = {ctx.final, rctx.final}
+    if len(steps) > 1:
+        what += f" (the two artifacts end at different steps: {', '.join(f'{s:,}' for s in sorted(steps))})"
+    return [_diff_sub(what, iv, n, "MLP drop − D2RL drop", budgets, cover)]
 
 
 TESTS: dict[int, Callable[[Context], list[SubTest]]] = {
     1: tests_claim1, 2: tests_dense, 3: tests_claim3, 4: tests_claim4, 5: tests_claim5,
-    6: tests_claim6, 7: tests_claim7, 8: tests_claim8, 9: tests_dense,
+    6: tests_claim6, 7: tests_claim7, 8: tests_claim8, 9: tests_declared,
 }
 
 
@@ -272,6 +485,7 @@ class ArtifactEvidence:
     budget: str
     n_missing: int
     n_declared: int
+    n_failed: int
     step: int | None
     metric: str
     iqm: list[tuple[str, stats.Interval | None, int, list[str]]]
@@ -288,32 +502,39 @@ def _usable(artifact: Any, profile: str) -> str | None:
     return None
 
 
-def evidence(ctx: Context, df: pd.DataFrame) -> ArtifactEvidence:
+def evidence(ctx: Context) -> ArtifactEvidence:
     a = ctx.artifact
     metric = "srank/q_features" if str(a.metric).startswith("srank") else a.metric
     sc = ctx.scores(ctx.final, metric)
     iq = [(v.label, *stats.iqm(sc, v.label, reps=ctx.reps)) for v in a.variants]
-    miss = missing(df, a, ctx.profile)
     declared = getattr(a, "comparisons", None) or [(a.baseline, a.treatment)]
     comps = [ctx.poi(t, b, ctx.final, metric) for b, t in declared]
-    return ArtifactEvidence(a.name, a.title, budget(ctx.sel, metric).text(), len(miss),
-                            len(a.member_hashes(ctx.profile)), ctx.final, metric, iq, stats.env_means(sc), comps)
+    n_failed = len(ctx.failed)
+    return ArtifactEvidence(a.name, a.title, budget(ctx.sel, metric).text(), len(ctx.miss) - n_failed,
+                            len(ctx.members), n_failed, ctx.final, metric, iq, stats.env_means(sc), comps)
+
+
+def context(df: pd.DataFrame, artifact: Any, profile: str, reps: int) -> Context:
+    return Context(artifact, profile, select(df, artifact, profile), reps, failed=failures(df, artifact, profile),
+                   miss=missing(df, artifact, profile))
 
 
 def evaluate(df: pd.DataFrame, artifacts: dict[str, Any], profile: str, reps: int = stats.REPS,
              only: list[int] | None = None) -> tuple[list[ClaimResult], dict[str, ArtifactEvidence]]:
-    """Verdict of each claim (or only those numbered in ``only``) and the evidence per artifact."""
+    """Verdict of each claim (or only those numbered in ``only``) and the evidence per artifact that tests one.
+
+    ``artifacts`` may hold more than the claims' own artifacts: claim 8 reads Figure 2's MLP runs."""
     ctxs: dict[str, Context] = {}
-    ev: dict[str, ArtifactEvidence] = {}
     skipped: dict[str, str] = {}
     for name, a in artifacts.items():
         why = _usable(a, profile)
         if why:
             skipped[name] = why
             continue
-        ctxs[name] = Context(a, profile, select(df, a, profile), reps)
-        ev[name] = evidence(ctxs[name], df)
-    results = []
+        ctxs[name] = context(df, a, profile, reps)
+    for c in ctxs.values():
+        c.pool = ctxs
+    results, ev = [], {}
     for n, text in CLAIMS.items():
         if only is not None and n not in only:
             continue
@@ -327,12 +548,53 @@ def evaluate(df: pd.DataFrame, artifacts: dict[str, Any], profile: str, reps: in
                 r.tests.append(SubTest(f"{name}: {skipped[name]}", NOT_TESTED))
                 continue
             ctx = ctxs[name]
-            if ctx.sel.empty:
-                r.tests.append(SubTest(f"{name}: no finished runs", NOT_TESTED))
+            if name not in ev:
+                ev[name] = evidence(ctx)
+            if ctx.sel.empty and ctx.failed.empty:
+                r.tests.append(SubTest(f"{name}: no finished runs", NOT_TESTED,
+                                       cover=coverage(ctx, ctx.scores(ctx.final), ctx.artifact.labels
+                                                      if hasattr(ctx.artifact, "labels") else
+                                                      [v.label for v in ctx.artifact.variants], ctx.final)))
                 continue
-            r.tests += [SubTest(f"{name}: {t.text}", t.verdict) for t in TESTS[n](ctx)]
+            for t in TESTS[n](ctx):
+                t.text = f"{name}: {t.text}"
+                t.budget = t.budget or ctx.budget
+                r.tests.append(t)
         results.append(r)
     return results, ev
+
+
+def verdict_sentence(r: ClaimResult) -> str:
+    """The claim's verdict, the budget it holds at, and (inconclusive) the interval and the seeds that would
+    decide it, in one sentence; then what is missing."""
+    v = r.verdict
+    budgets = "; ".join(dict.fromkeys(t.budget for t in r.tests if t.budget)) or "no finished runs"
+    if v == NOT_TESTED:
+        head = f"{v}: {'; '.join(t.text for t in r.tests) or 'no declared artifact tests it'}"
+    elif v == SUPPORTED:
+        ivs = ", ".join(f"{t.label} {t.interval.text()}" for t in r.tests if t.interval is not None)
+        head = f"{v} at {budgets}: every interval lies beyond its null ({ivs})"
+    elif v == NOT_SUPPORTED:
+        bad = [t for t in r.tests if t.verdict == NOT_SUPPORTED]
+        ivs = ", ".join(f"{t.label} {t.interval.text()} (null {t.null:g})" for t in bad if t.interval is not None)
+        head = f"{v} at {budgets}: reversed, {ivs}"
+    else:
+        open_ = [t for t in r.tests if t.verdict == INCONCLUSIVE and t.interval is not None]
+        needs = [t.needed for t in open_]
+        ivs = ", ".join(f"{t.label} {t.interval.text()} (null {t.null:g})" for t in open_)
+        if open_ and all(n is not None for n in needs):
+            decide = f"about {max(needs)} seeds per cell would decide it at the measured variance"
+        elif open_:
+            decide = ("at least one estimate sits on its null, so more seeds alone would not decide it at this "
+                      "effect size")
+        else:
+            decide = "some sub-tests had no data"
+        head = f"{v} at {budgets}: {ivs or 'no interval'} include their null; {decide}"
+    cover = Coverage()
+    for t in r.tests:
+        cover = cover + t.cover
+    extra = cover.text()
+    return head + (f"; {extra}" if extra else "") + "."
 
 
 def _means_md(e: ArtifactEvidence) -> list[str]:
@@ -358,34 +620,43 @@ def render(results: list[ClaimResult], ev: dict[str, ArtifactEvidence], profile:
            reps: int = stats.REPS) -> str:
     out = [
         f"# Paper claims: verdicts at profile `{profile}`", "",
-        "Generated by `d2rl-plot all` from logged MLflow runs (finished runs only).", "",
+        "Generated by `d2rl-plot` from the tidy run table (`runs.csv` beside this file): FINISHED runs are "
+        "scored, a FAILED run counts as a failure of its variant (the lowest score of its environment), "
+        "and a verdict drawn on fewer runs than declared says how many are missing and why.", "",
         "How verdicts are drawn:",
-        f"- Probability of improvement P(X > Y) (rliable, Mann–Whitney per environment, averaged) with a "
-        f"95% stratified-bootstrap interval ({reps} resamples). A sub-test is `{SUPPORTED}` if the lower "
-        f"bound > 0.5, `{NOT_SUPPORTED}` if the upper bound < 0.5, else `{INCONCLUSIVE}`; orderings between "
-        "two intervals need the intervals to separate.",
+        f"- Probability of improvement P(X > Y) (rliable's definition: Mann–Whitney per environment, "
+        f"averaged) or a normalised score difference, each with a 95% stratified-bootstrap interval ({reps} "
+        f"resamples; runs resampled within each environment, so environments may hold different numbers of "
+        f"seeds). A sub-test is `{SUPPORTED}` if the interval lies above its null (0.5 for P(X > Y), 0 for a "
+        f"difference), `{NOT_SUPPORTED}` if below, else `{INCONCLUSIVE}`.",
+        f"- An `{INCONCLUSIVE}` sub-test names the seeds per cell that would decide it at the measured variance: "
+        "n · (half-width / distance of the estimate from the null)², the interval shrinking as 1/√n.",
         f"- With fewer than {stats.MIN_SEEDS} seeds per environment the bootstrap interval is (near) "
-        f"degenerate, so such a sub-test is `{INCONCLUSIVE}` whatever its interval says; with few seeds "
-        "(below the paper's 5) percentile bootstrap intervals are still on the narrow side.",
+        f"degenerate, so such a sub-test is `{INCONCLUSIVE}` whatever its interval says.",
         f"- A claim is `{SUPPORTED}` only if all its sub-tests are, `{NOT_SUPPORTED}` if any is reversed, "
         f"`{NOT_TESTED}` when none had data.",
-        "- Scores: the evaluation at or just below the step (within one evaluation interval); IQM is over "
-        "scores normalised per environment by min–max over all runs of that environment in the artifact.",
+        "- Scores: the evaluation at or just below the step (within one evaluation interval), normalised per "
+        "environment by min–max over all runs of that environment in the artifact.",
+        "- Claim 3 compares normalised score differences at the first and last score steps (100K and 500K in "
+        "the paper) and their difference, paired by run; claim 8 compares the drop D2RL-4 → D2RL-8 with the "
+        "drop MLP-2 → MLP-8 of the depth sweep (Figure 2).",
+        "- The rliable plots of each claim's intervals are under `rliable/`.",
         "",
         "| claim | verdict | artifacts |", "| --- | --- | --- |",
     ]
     out += [f"| {r.number} | {r.verdict} | {', '.join(r.artifacts) or '—'} |" for r in results]
     out.append("")
     for r in results:
-        out += [f"## Claim {r.number}: {r.text}", "", f"**Verdict: {r.verdict}**", ""]
+        out += [f"## Claim {r.number}: {r.text}", "", f"**Verdict: {verdict_sentence(r)}**", ""]
         for name in r.artifacts:
             if name in ev:
                 e = ev[name]
+                failed = f", {e.n_failed} FAILED" if e.n_failed else ""
                 out.append(f"- `{name}` budget used: {e.budget}; {e.n_missing} of {e.n_declared} declared "
-                           "runs missing (see missing.csv).")
+                           f"runs missing{failed} (see missing.csv).")
         out += [f"- note: {n}" for n in r.notes]
         if r.tests:
-            out += ["", "Sub-tests:"] + [f"- {t.text}" for t in r.tests]
+            out += ["", "Sub-tests:"] + [f"- {t.line()}" for t in r.tests]
         out.append("")
     out += ["## Evidence per artifact", ""]
     for e in ev.values():
@@ -394,7 +665,7 @@ def render(results: list[ClaimResult], ev: dict[str, ArtifactEvidence], profile:
                 f"IQM of normalised `{e.metric}` at {step} (95% CI):"]
         for label, iv, n, envs in e.iqm:
             txt = iv.text() if iv else "no scores"
-            out.append(f"- {label}: {txt}" + (f" ({n} seeds × {len(envs)} envs)" if iv else ""))
+            out.append(f"- {label}: {txt}" + (f" (≥{n} seeds × {len(envs)} envs)" if iv else ""))
         if e.comparisons:
             out += ["", "Declared comparisons (P(treatment > baseline), 95% CI):"]
             out += [f"- {c.text()}" for c in e.comparisons]
@@ -406,9 +677,21 @@ def render(results: list[ClaimResult], ev: dict[str, ArtifactEvidence], profile:
 
 
 def write_claims(df: pd.DataFrame, artifacts: dict[str, Any], profile: str, out_dir: Path,
-                 reps: int = stats.REPS, only: list[int] | None = None) -> Path:
+                 reps: int = stats.REPS, only: list[int] | None = None, plots: bool = False) -> Path:
+    """Write ``<out_dir>/CLAIMS.md`` (and, with ``plots``, the rliable plots under ``<out_dir>/rliable/``)."""
+    return write_claims_and_plots(df, artifacts, profile, out_dir, reps, only, plots)[0]
+
+
+def write_claims_and_plots(df: pd.DataFrame, artifacts: dict[str, Any], profile: str, out_dir: Path,
+                           reps: int = stats.REPS, only: list[int] | None = None,
+                           plots: bool = True) -> list[Path]:
     results, ev = evaluate(df, artifacts, profile, reps=reps, only=only)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "CLAIMS.md"
     path.write_text(render(results, ev, profile, reps))
-    return path
+    written = [path]
+    if plots:
+        from analysis import rliable_plots
+
+        written += rliable_plots.plot_all(results, ev, out_dir / "rliable")
+    return written

@@ -1,4 +1,11 @@
-"""`d2rl-plot figures | tables | claims | all`: MLflow runs -> results/<profile>/ (figures, tables, CLAIMS.md)."""
+"""`d2rl-plot figures | tables | claims | all`: MLflow runs (or a committed runs.csv) -> results/<profile>/
+(figures, tables, CLAIMS.md, rliable plots).
+
+Into the default folder results/<profile>/ it writes only the artifacts that have runs in the store, so the
+committed results of the others stay as they are (runs.csv keeps their rows; CLAIMS.md is kept unless every
+artifact it draws on that has results there has runs in the store); `--out DIR` writes everything into DIR.
+Without a store (no MLflow database and no tracking URI given) it rebuilds from results/<profile>/runs.csv,
+or from `--from-csv PATH`."""
 
 from __future__ import annotations
 
@@ -22,7 +29,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--tracking-uri", default=None,
                    help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///<cwd>/results/mlflow.db)")
     p.add_argument("--experiment", default="d2rl", help="MLflow experiment name (default d2rl)")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default results/<profile>/)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder, written in full (default results/<profile>/, where only artifacts with "
+                        "runs in the store are rewritten)")
+    p.add_argument("--from-csv", type=Path, default=None, dest="from_csv",
+                   help="read this tidy runs.csv instead of an MLflow store (default when no store exists: "
+                        "results/<profile>/runs.csv)")
     p.add_argument("--artifact", default=None, help="restrict to one artifact, e.g. figure3 or table1")
     p.add_argument("--reps", type=int, default=None, help="bootstrap resamples (default 2000)")
     return p.parse_args(argv)
@@ -61,9 +73,39 @@ def choose(artifacts: dict[str, Any], artifact: str | None, profile: str) -> dic
     return ok
 
 
-def run(args: argparse.Namespace) -> list[Path]:
+def read_table(args: argparse.Namespace, out: Path) -> tuple[Any, str, bool]:
+    """(long table, where it came from, whether it came from a CSV). The store when it exists; else the
+    committed runs.csv (``--from-csv``, or results/<profile>/runs.csv when no store was named)."""
+    from analysis import load
+
+    if args.from_csv is not None:
+        try:
+            return load.read_runs_csv(args.from_csv), str(args.from_csv), True
+        except load.LoadError as e:
+            raise UsageError(str(e)) from e
+    named = args.tracking_uri is not None or bool(os.environ.get("MLFLOW_TRACKING_URI"))
+    uri = args.tracking_uri or load.default_tracking_uri()
+    try:
+        return load.load_runs(uri, args.experiment, args.profile), uri, False
+    except load.LoadError as e:
+        fallback = out / "runs.csv"
+        if not named and load.store_absent(uri) and fallback.is_file():
+            print(f"no tracking store at {uri}: rebuilding from {fallback}", file=sys.stderr)
+            return load.read_runs_csv(fallback), str(fallback), True
+        raise UsageError(f"{e}; pass --tracking-uri, set MLFLOW_TRACKING_URI, or --from-csv PATH") from e
+
+
+def _has_output(a: Any, out: Path) -> bool:
+    suffixes = (".png", ".pdf") if a.kind == "figure" else (".md", ".tex")
+    return any((out / f"{a.name}{x}").is_file() for x in suffixes)
+
+
+def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
+    """Write what was asked; returns (paths written, lines about what was kept and why)."""
+    import pandas as pd
+
     from analysis import claims, figures, load, stats, tables
-    from analysis.select import missing, select
+    from analysis.select import has_runs, missing, select, unbuilt
 
     try:
         from d2rl import experiments
@@ -71,37 +113,70 @@ def run(args: argparse.Namespace) -> list[Path]:
     except ValueError as e:  # ConfigError from a bad experiment file
         raise UsageError(f"bad experiment declarations: {e}") from e
     arts = choose(declared, args.artifact, args.profile)
-    uri = args.tracking_uri or load.default_tracking_uri()
-    try:
-        df = load.load_runs(uri, args.experiment, args.profile)
-    except load.LoadError as e:
-        raise UsageError(f"{e}; pass --tracking-uri or set MLFLOW_TRACKING_URI") from e
+    full = args.out is not None  # a folder the user named is written in full
     out = args.out or Path("results") / args.profile
-    written = [load.write_runs_csv(df, out)]
+    df, source, from_csv = read_table(args, out)
     if df.empty:
-        print(f"no runs with tag profile={args.profile!r} in experiment {args.experiment!r} at {uri}",
-              file=sys.stderr)
+        print(f"no runs with tag profile={args.profile!r} in {source}", file=sys.stderr)
+    written: list[Path] = []
+    kept: list[str] = []
+    with_runs = {n for n, a in declared.items() if _usable(a, args.profile) and has_runs(df, a, args.profile)}
 
-    import pandas as pd
+    csv_path = out / "runs.csv"
+    if full or not from_csv or Path(source).resolve() != csv_path.resolve():
+        table = df
+        if not full and csv_path.is_file() and not from_csv:
+            old = load.read_runs_csv(csv_path)
+            old = old[~old["run"].isin(set(df["run"]))]
+            if not old.empty:
+                table = pd.concat([df, old], ignore_index=True)
+                kept.append(f"{csv_path}: kept the rows of {old['run'].nunique()} run(s) not in {source}")
+        written.append(load.write_runs_csv(table, out))
 
-    miss = pd.concat([missing(df, a, args.profile) for a in arts.values()], ignore_index=True)
-    miss_path = out / "missing.csv"
-    miss.to_csv(miss_path, index=False)
-    written.append(miss_path)
-
-    for a in arts.values():
+    for name, a in arts.items():
+        wants = (a.kind == "figure" and args.command in ("figures", "all")) or (
+            a.kind == "table" and args.command in ("tables", "all"))
+        if not wants:
+            continue
+        if not full and name not in with_runs:
+            if _has_output(a, out):
+                kept.append(f"kept {out / name}.* as it was: no runs of {name} in {source}")
+            else:
+                kept.append(f"skipped {name}: no runs in {source} (pass --out DIR to draw it empty)")
+            continue
         sel = select(df, a, args.profile)
-        if a.kind == "figure" and args.command in ("figures", "all"):
-            written += figures.plot_figure(sel, a, out)
-        if a.kind == "table" and args.command in ("tables", "all"):
-            written += tables.write_table(sel, a, args.profile, out)
+        pieces = unbuilt(a, args.profile)
+        if a.kind == "figure":
+            written += figures.plot_figure(sel, a, out, source=source, unbuilt=pieces)
+        else:
+            written += tables.write_table(sel, a, args.profile, out, source=source, unbuilt=pieces)
+
     if args.command in ("claims", "all"):
         only = sorted({n for a in arts.values() for n in a.claims}) if args.artifact else None
-        reps = args.reps or stats.REPS
-        # a claim draws on every artifact that tests it, not only the one asked for
-        pool = {k: v for k, v in declared.items() if only is None or set(v.claims) & set(only)}
-        written.append(claims.write_claims(df, pool, args.profile, out, reps=reps, only=only))
-    return written
+        testing = [n for n, a in declared.items() if only is None or set(a.claims) & set(only)]
+        lacking = [n for n in testing if n not in with_runs and _has_output(declared[n], out)]
+        if not full and lacking and (out / "CLAIMS.md").is_file():
+            kept.append(f"kept {out / 'CLAIMS.md'} and missing.csv as they were: {', '.join(lacking)} "
+                        f"{'has' if len(lacking) == 1 else 'have'} results there but no runs in {source} "
+                        "(pass --out DIR for the verdicts of these runs alone)")
+        else:
+            miss = pd.concat([missing(df, declared[n], args.profile) for n in testing
+                              if _usable(declared[n], args.profile)], ignore_index=True)
+            out.mkdir(parents=True, exist_ok=True)
+            miss.to_csv(out / "missing.csv", index=False)
+            written.append(out / "missing.csv")
+            # a claim may read artifacts that do not test it (claim 8: Figure 2's MLPs), so all are passed
+            written += claims.write_claims_and_plots(df, declared, args.profile, out, reps=args.reps or stats.REPS,
+                                                     only=only)
+    return written, kept
+
+
+def _usable(a: Any, profile: str) -> bool:
+    try:
+        a.profile(profile)
+        return True
+    except Exception:  # noqa: BLE001 - the declaration module decides its error type
+        return False
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,12 +184,16 @@ def main(argv: list[str] | None = None) -> int:
     # an unreachable HTTP tracking server should fail in seconds, not after MLflow's minutes of retries
     os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "2")
     try:
-        written = run(args)
+        written, kept = run(args)
     except UsageError as e:
         print(f"d2rl-plot: error: {e}", file=sys.stderr)
         return 2
     for p in written:
         print(f"wrote {p}")
+    for line in kept:
+        print(line)
+    folders = sorted({str(p.parent) for p in written})
+    print(f"d2rl-plot: wrote {len(written)} file(s) into {', '.join(folders) or 'nothing'}")
     return 0
 
 

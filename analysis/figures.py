@@ -16,6 +16,35 @@ import pandas as pd  # noqa: E402
 
 from analysis.select import budget, env_label  # noqa: E402
 
+METRIC_LABELS = {
+    "eval/return": "evaluation return",
+    "eval/return_std": "SD of the evaluation return",
+    "eval/success": "success rate",
+    "eval/success_rate": "success rate",
+    "train/episode_return": "training episode return",
+    "srank/policy_features": "srank of the policy's last hidden features",
+    "srank/q_features": "srank of the Q-network's last hidden features",
+    "srank/policy_weights": "srank of the policy's width × width block on h_{L-1}",
+    "srank/q_weights": "srank of the Q-network's width × width block on h_{L-1}",
+    "perf/sps": "environment steps per second",
+}
+STEPS_LABEL = "environment steps"
+
+
+def metric_label(metric: str) -> str:
+    """Axis words for a metric key (``eval/return`` -> ``evaluation return``); an unknown key becomes its
+    last part in words (``loss/q_value`` -> ``q value``)."""
+    return METRIC_LABELS.get(metric, str(metric).rsplit("/", 1)[-1].replace("_", " "))
+
+
+def empty_reason(env: str, labels: list[str], unbuilt: dict[tuple[str, str], list[str]] | None,
+                 source: str | None) -> str:
+    """Why a panel (or cell) has no data: the artifact's missing pieces if any, else the store read."""
+    reasons = list(dict.fromkeys(r for lab in labels for r in (unbuilt or {}).get((env, lab), [])))
+    if reasons:
+        return "; ".join(reasons)
+    return f"no finished runs in {source}" if source else "no finished runs"
+
 
 def curves(sel: pd.DataFrame, metric: str = "eval/return") -> pd.DataFrame:
     """Mean and SD over seeds per (variant, env, step), on the steps that every seed evaluated at.
@@ -44,8 +73,11 @@ def figure_panels(artifact: Any) -> list[tuple[str, str, list[str]]]:
     return [(env_label(e), e, [v.label for v in artifact.variants]) for e in artifact.envs]
 
 
-def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | None = None) -> list[Path]:
-    """Write ``<out_dir>/<artifact.name>.png`` and ``.pdf``; returns the paths."""
+def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | None = None,
+                source: str | None = None, unbuilt: dict[tuple[str, str], list[str]] | None = None) -> list[Path]:
+    """Write ``<out_dir>/<artifact.name>.png`` and ``.pdf``; returns the paths.
+
+    ``source`` (the store or table read) and ``unbuilt`` (``select.unbuilt``) say why a panel or curve is empty."""
     metric = metric or artifact.metric
     data = curves(sel, metric)
     panels = figure_panels(artifact)
@@ -68,6 +100,8 @@ def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | N
         for label in labels:
             d = d_env[d_env["variant"] == label].sort_values("step")
             if d.empty:
+                if not d_env.empty:
+                    notes.append(f"{title}/{label}: {empty_reason(env, [label], unbuilt, source)}")
                 continue
             c = color_of[label]
             n = int(d["n"].iloc[0])
@@ -80,11 +114,11 @@ def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | N
                 notes.append(f"{env_label(env)}/{label}: {int(d['dropped'].iloc[0])} evaluation step(s) "
                              "not shared by all seeds left out")
         if d_env.empty:
-            ax.text(0.5, 0.5, "no finished runs", ha="center", va="center", transform=ax.transAxes,
-                    color="gray")
+            why = textwrap.fill(empty_reason(env, labels, unbuilt, source), width=40)
+            ax.text(0.5, 0.5, why, ha="center", va="center", transform=ax.transAxes, color="gray", fontsize=8)
         ax.set_title(title, fontsize=10)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel(metric)
+        ax.set_xlabel(STEPS_LABEL)
+        ax.set_ylabel(metric_label(metric))
         ax.grid(alpha=0.3)
         if not d_env.empty:
             ax.legend(fontsize=7, loc="best")

@@ -132,6 +132,35 @@ def _run_rows(client, run, metrics: tuple[str, ...]) -> list[dict]:
     return out
 
 
+def store_absent(uri: str) -> bool:
+    """True for an SQLite store whose file does not exist (the embedded default never created)."""
+    if not uri.startswith("sqlite:"):
+        return False
+    path = uri[len("sqlite:///"):] if uri.startswith("sqlite:///") else urlparse(uri).path
+    return bool(path) and path != ":memory:" and not Path(path).is_file()
+
+
+STR_COLUMNS = ("run", "artifact", "profile", "algo", "env", "obs", "policy_arch", "q_arch", "config_hash",
+               "status", "metric", "reason")
+
+
+def read_runs_csv(path: Path) -> pd.DataFrame:
+    """A runs.csv written by ``write_runs_csv``, typed as ``load_runs`` returns it (hashes stay strings)."""
+    path = Path(path)
+    if not path.is_file():
+        raise LoadError(f"run table {str(path)!r} not found")
+    try:
+        df = pd.read_csv(path, dtype={c: "string" for c in STR_COLUMNS}, keep_default_na=True)
+    except Exception as e:  # noqa: BLE001 - any parse failure is a bad table
+        raise LoadError(f"cannot read run table {str(path)!r}: {e}") from e
+    absent = [c for c in COLUMNS if c not in df.columns]
+    if absent:
+        raise LoadError(f"run table {str(path)!r} lacks column(s) {absent}; expected {', '.join(COLUMNS)}")
+    for c in STR_COLUMNS:
+        df[c] = df[c].astype(object).where(df[c].notna(), None)
+    return _typed(df)
+
+
 def write_runs_csv(df: pd.DataFrame, out_dir: Path) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "runs.csv"

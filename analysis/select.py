@@ -15,6 +15,7 @@ import pandas as pd
 from analysis.load import FINISHED
 
 NO_RUN = "no finished run"
+FAILED = "FAILED"
 
 
 def env_label(spec: str) -> str:
@@ -70,6 +71,51 @@ def missing(df: pd.DataFrame, artifact: Any, profile: str) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
+def failures(df: pd.DataFrame, artifact: Any, profile: str) -> pd.DataFrame:
+    """Declared members with no FINISHED run and a FAILED one (a diverged seed): variant, env, seed, run, reason.
+
+    These count as failures of their variant (the lowest score of their environment), never as absent.
+    """
+    members = artifact.member_hashes(profile)
+    cols = ["variant", "env", "seed", "run", "reason"]
+    runs = df.drop_duplicates("run")
+    runs = runs[runs["config_hash"].isin(members.keys())]
+    done = set(runs[runs["status"] == FINISHED]["config_hash"])
+    bad = runs[(runs["status"] == FAILED) & ~runs["config_hash"].isin(done)]
+    bad = bad.sort_values("run").drop_duplicates("config_hash")
+    rows = [{"variant": members[r.config_hash][0], "env": members[r.config_hash][1],
+             "seed": int(members[r.config_hash][2]), "run": r.run, "reason": r.reason or "run status FAILED"}
+            for r in bad.itertuples()]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def unbuilt(artifact: Any, profile: str) -> dict[tuple[str, str], list[str]]:
+    """Why a grid point (env, variant label) cannot run yet (an algorithm or environment family not built):
+    the artifact's missing pieces per trial, so that an empty panel or cell can say why it is empty.
+
+    Reads the experiment module's per-trial check; an artifact without trials (or a library without the
+    check) gives {} and empty cells then name the store instead."""
+    try:
+        from d2rl.config import validate
+        from d2rl.experiments import _problems
+    except ImportError:
+        return {}
+    out: dict[tuple[str, str], list[str]] = {}
+    try:
+        for t in artifact.trials(profile):
+            msgs = _problems(t, validate)
+            if msgs:
+                out[(t.env, t.variant.label)] = msgs
+    except Exception:  # noqa: BLE001 - a declaration that cannot list its trials has no pieces to name
+        return {}
+    return out
+
+
+def has_runs(df: pd.DataFrame, artifact: Any, profile: str) -> bool:
+    """Whether ``df`` holds any run (finished or not) of a declared member of ``artifact``."""
+    return bool(df["config_hash"].isin(artifact.member_hashes(profile).keys()).any())
+
+
 @dataclass(frozen=True)
 class Budget:
     """What the logged runs actually used (not what was declared)."""
@@ -90,6 +136,15 @@ class Budget:
         seeds = f"seeds {{{', '.join(map(str, self.seeds))}}} ({per} per curve/cell)"
         width = f"width {', '.join(self.widths)}" if self.widths else "width unknown"
         return f"{steps}; {seeds}; {width}; {self.n_runs} finished run{'s' if self.n_runs != 1 else ''}"
+
+    def short(self) -> str:
+        """The budget in a few words, for a verdict sentence: steps, seeds per cell, width."""
+        if self.n_runs == 0:
+            return "no finished runs"
+        steps = f"{self.max_step:,} environment steps" if self.max_step else "an unknown number of steps"
+        per = f"{self.max_seeds}" if self.min_seeds == self.max_seeds else f"{self.min_seeds}–{self.max_seeds}"
+        width = f", width {'/'.join(self.widths)}" if self.widths else ""
+        return f"{steps}, {per} seed{'s' if self.max_seeds != 1 else ''} per cell{width}"
 
 
 def budget(sel: pd.DataFrame, metric: str = "eval/return") -> Budget:

@@ -24,8 +24,12 @@ SRANK_ROWS: tuple[tuple[str, str, str], ...] = (
     ("srank/q_weights", "Q-network", "weights"),
 )
 SRANK_DEFS = {
-    "features": "srank of the penultimate-layer activations over a fixed replay batch (Kumar et al. 2020)",
-    "weights": "srank of the penultimate-layer weight matrix (the D2RL paper's description)",
+    "features": "srank of the last hidden layer's activations h_L over a fixed replay batch of states (policy) "
+                "or state-action pairs (Q) (Kumar et al. 2020)",
+    "weights": "srank of the width × width block acting on h_{L-1} of the last hidden layer, the same shape for "
+               "every architecture (for D2RL the columns that multiply the skip input x are left out, so its "
+               "larger (width + input) × width matrix cannot raise the rank by shape; the D2RL paper's "
+               "'weight matrix of the penultimate layer')",
 }
 OBS_GROUP = {"pixels": "From pixels", "states": "From states"}
 
@@ -123,12 +127,12 @@ def _declared_pairs(artifact: Any, profile: str) -> set[tuple[str, str]]:
 
 
 def _score_cell(sel: pd.DataFrame, metric: str, variant: str, env: str, step: int, tol: int | None,
-                declared: set[tuple[str, str]], decimals: int | None = None) -> Cell:
+                declared: set[tuple[str, str]], decimals: int | None = None, empty: str = NO_RUN) -> Cell:
     if (variant, env) not in declared:
         return Cell(note="not part of the declared grid")
     mine = sel[(sel["variant"] == variant) & (sel["env"] == env)]
     if mine.empty:
-        return Cell(note=NO_RUN)
+        return Cell(note=empty)
     sc = scores_at(mine, metric, step, tol)
     if sc.empty:
         have = mine[mine["metric"] == metric]["step"]
@@ -153,7 +157,14 @@ def _used_steps(sel: pd.DataFrame, metric: str, step: int, tol: int | None) -> l
     return sorted(int(s) for s in sc["step"].unique())
 
 
-def score_table(sel: pd.DataFrame, artifact: Any, profile: str) -> Table:
+def _why_empty(env: str, variant: str, unbuilt: dict | None, source: str | None) -> str:
+    from analysis.figures import empty_reason
+
+    return empty_reason(env, [variant], unbuilt, source)
+
+
+def score_table(sel: pd.DataFrame, artifact: Any, profile: str, source: str | None = None,
+                unbuilt: dict | None = None) -> Table:
     prof = artifact.profile(profile)
     metric = artifact.metric
     tol = getattr(prof, "eval_every", None)
@@ -162,7 +173,8 @@ def score_table(sel: pd.DataFrame, artifact: Any, profile: str) -> Table:
     rows = [(e, env_label(e)) for e in artifact.envs]
     blocks, used = [], []
     for step in score_step_of(prof):
-        cells = {(e, v.label): _score_cell(sel, metric, v.label, e, step, tol, declared)
+        cells = {(e, v.label): _score_cell(sel, metric, v.label, e, step, tol, declared,
+                                           empty=_why_empty(e, v.label, unbuilt, source))
                  for e in artifact.envs for v in artifact.variants}
         blocks.append(Block(f"{step_label(step)} step score", rows, cells))
         u = _used_steps(sel, metric, step, tol)
@@ -187,15 +199,18 @@ def score_table(sel: pd.DataFrame, artifact: Any, profile: str) -> Table:
     return table
 
 
-def srank_table(sel: pd.DataFrame, artifact: Any, profile: str) -> Table:
+def srank_table(sel: pd.DataFrame, artifact: Any, profile: str, source: str | None = None,
+                unbuilt: dict | None = None) -> Table:
     prof = artifact.profile(profile)
     tol = getattr(prof, "eval_every", None)
     step = max(score_step_of(prof))
     declared = _declared_pairs(artifact, profile)
     col_groups = [(env_label(e), [(e, v.label) for v in artifact.variants]) for e in artifact.envs]
     col_labels = {(e, v.label): v.label for e in artifact.envs for v in artifact.variants}
-    rows = [(m, f"{net} ({kind})") for m, net, kind in SRANK_ROWS]
-    cells = {(m, (e, v)): _score_cell(sel, m, v, e, step, tol, declared, decimals=0)
+    widths = {"Policy": prof.policy_width, "Q-network": prof.q_width}
+    rows = [(m, srank_row_label(net, kind, widths[net])) for m, net, kind in SRANK_ROWS]
+    cells = {(m, (e, v)): _score_cell(sel, m, v, e, step, tol, declared, decimals=0,
+                                      empty=_why_empty(e, v, unbuilt, source))
              for m, _, _ in SRANK_ROWS for (e, v) in col_labels}
     for c in cells.values():
         c.sd = None  # the paper prints the mean over seeds, rounded
@@ -218,10 +233,18 @@ def srank_table(sel: pd.DataFrame, artifact: Any, profile: str) -> Table:
     return table
 
 
-def build_table(sel: pd.DataFrame, artifact: Any, profile: str) -> Table:
+def srank_row_label(net: str, kind: str, width: int) -> str:
+    """Which matrix a Table 3 row measures, in the row itself."""
+    if kind == "weights":
+        return f"{net}: weights, the {width} × {width} block acting on h_{{L-1}} of the last hidden layer"
+    return f"{net}: features h_L of the last hidden layer (replay batch)"
+
+
+def build_table(sel: pd.DataFrame, artifact: Any, profile: str, source: str | None = None,
+                unbuilt: dict | None = None) -> Table:
     if str(artifact.metric).startswith("srank"):
-        return srank_table(sel, artifact, profile)
-    return score_table(sel, artifact, profile)
+        return srank_table(sel, artifact, profile, source, unbuilt)
+    return score_table(sel, artifact, profile, source, unbuilt)
 
 
 # ---- paper values -----------------------------------------------------------------------------
@@ -388,9 +411,11 @@ def render_latex(table: Table) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_table(sel: pd.DataFrame, artifact: Any, profile: str, out_dir: Path) -> list[Path]:
-    """Write ``<out_dir>/<artifact.name>.md`` and ``.tex``; returns the paths."""
-    table = build_table(sel, artifact, profile)
+def write_table(sel: pd.DataFrame, artifact: Any, profile: str, out_dir: Path, source: str | None = None,
+                unbuilt: dict | None = None) -> list[Path]:
+    """Write ``<out_dir>/<artifact.name>.md`` and ``.tex``; returns the paths. ``source`` and ``unbuilt`` say
+    why an empty cell is empty."""
+    table = build_table(sel, artifact, profile, source, unbuilt)
     out_dir.mkdir(parents=True, exist_ok=True)
     md, tx = out_dir / f"{artifact.name}.md", out_dir / f"{artifact.name}.tex"
     md.write_text(render_markdown(table))

@@ -137,10 +137,12 @@ def test_srank_table_rows_and_definitions():
     art = FakeArtifact("table3", "table", metric="srank/*", claims=[6])
     df = pd.concat([long_table(metric=m) for m, _, _ in tables.SRANK_ROWS], ignore_index=True)
     md = tables.render_markdown(tables.build_table(select(df, art, "quick"), art, "quick"))
-    assert "| Policy (features) |" in md and "| Q-network (weights) |" in md
-    assert "Kumar et al. 2020" in md and "weight matrix" in md
+    # each row says which matrix it measures: Table 3's weight rows are the width x width block on h_{L-1}
+    assert "| Q-network: weights, the 256 × 256 block acting on h_{L-1} of the last hidden layer |" in md
+    assert "| Policy: weights, the 256 × 256 block acting on h_{L-1} of the last hidden layer |" in md
+    assert "Kumar et al. 2020" in md and "skip input x are left out" in md
     # srank: mean over seeds rounded, no SD: Ant MLP 30, D2RL 80 (bold)
-    assert "| Policy (features) | 30 | **80** | 130 | **180** |" in md
+    assert "| Policy: features h_L of the last hidden layer (replay batch) | 30 | **80** | 130 | **180** |" in md
 
 
 # ---- figures ----------------------------------------------------------------------------------
@@ -250,8 +252,9 @@ def test_mlflow_round_trip_and_cli(tmp_path, fake_experiments, capsys):
     for name in ("runs.csv", "missing.csv", "figure3.png", "figure3.pdf", "table9.md", "table9.tex", "CLAIMS.md"):
         assert (out / name).is_file() and f"wrote {out / name}" in printed
     text = (out / "CLAIMS.md").read_text()
-    assert "| 2 | not tested (no runs) | figure3 |" in text and "no scores for SAC-D2RL" in text
-    assert "11 of 12 declared runs missing" in text
+    # the FAILED D2RL run counts as a failure of its variant (the lowest score), never as absent
+    assert "| 2 | inconclusive | figure3 |" in text and "1 FAILED run counted as failures" in text
+    assert "10 of 12 declared runs missing, 1 FAILED" in text
 
     for argv, bad, choices in (
             (["tables", "--artifact", "nope"], "'nope'", "figure3, table9"),
