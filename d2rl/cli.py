@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from d2rl import identity
-from d2rl.config import ALGOS, OBS_KINDS, ConfigError, RunConfig, parse_seeds, validate
+from d2rl.config import ALGOS, OBS_KINDS, RENDER_QUALITIES, ConfigError, RunConfig, parse_seeds
+from d2rl.validate import validate
 
 PAPER_WIDTH = {"gym": 256, "dmc": 1024}  # paper SAC table: 256 on Gym, 1024 on DM Control
 
@@ -60,6 +61,9 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     b.add_argument("--hp", action="append", default=[], metavar="NAME=VALUE",
                    help="override any hyperparameter of the algorithm (repeatable)")
     b.add_argument("--device", default="cpu")
+    b.add_argument("--render-quality", default=RunConfig.render_quality,
+                   help=f"pixel renders: one of {', '.join(RENDER_QUALITIES)} (paper: dm_control's own rendering; "
+                        f"default %(default)s)")
     b.add_argument("--precision", default=None,
                    help="hidden-layer matmuls: fp32 (default, the paper's) or bf16 (autocast; faster on AMX CPUs)")
     t = p.add_argument_group("tracking")
@@ -89,7 +93,8 @@ def config_from_args(a: argparse.Namespace) -> RunConfig:
         policy_depth=a.policy_depth or a.depth or 2, q_depth=a.q_depth or a.depth or 2,
         policy_width=a.policy_width or width, q_width=a.q_width or width,
         seeds=parse_seeds(a.seeds), steps=a.steps, eval_every=a.eval_every, eval_episodes=a.eval_episodes,
-        action_repeat=a.action_repeat, device=a.device, hp=tuple(sorted(hp.items())),
+        action_repeat=a.action_repeat, device=a.device, render_quality=a.render_quality,
+        hp=tuple(sorted(hp.items())),
     )
 
 

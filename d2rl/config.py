@@ -2,17 +2,20 @@
 
 Its identity (``d2rl.identity.member_hash``, over the fully resolved run) names one (config, seed) pair,
 so a run can be found again in MLflow for skip/resume no matter how seeds were packed into processes.
+This module imports no other d2rl module; ``d2rl.validate`` checks a config against the registries.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 ALGOS = ("sac", "td3", "ddpg", "curl")
 OBS_KINDS = ("states", "pixels")
 DEVICES = ("cpu", "cuda")
+RENDER_QUALITIES = ("fast", "paper")
+"""Pixel render settings: `fast` (no shadows, no multisampling) or `paper` (dm_control's defaults)."""
 
 
 class ConfigError(ValueError):
@@ -57,6 +60,9 @@ class RunConfig:
     """Overrides of the algorithm's hyperparameter dataclass, as sorted (name, value) pairs."""
     srank_samples: int = 1024
     """Replay samples in the fixed batch whose features give srank (Kumar et al. 2020)."""
+    render_quality: str = "fast"
+    """Pixel renders, one of RENDER_QUALITIES: `paper` is dm_control's own rendering (shadows, multisampling;
+    the `paper` profiles use it), `fast` turns both off (about 4x faster on CPU; reduced profiles)."""
 
     # ---- derived -------------------------------------------------------------------------
     @property
@@ -121,42 +127,6 @@ class Budget:
         return v
 
 
-def validate(cfg: RunConfig) -> RunConfig:
-    """Check a config before anything runs; raise ConfigError naming the bad value and the choices."""
-    from d2rl import agents, envs, nets
-
-    if cfg.algo not in ALGOS:
-        raise ConfigError(f"unknown algo {cfg.algo!r}; valid choices: {', '.join(ALGOS)}")
-    if cfg.obs not in OBS_KINDS:
-        raise ConfigError(f"unknown obs {cfg.obs!r}; valid choices: {', '.join(OBS_KINDS)}")
-    if cfg.device not in DEVICES and not cfg.device.startswith("cuda:"):
-        raise ConfigError(f"unknown device {cfg.device!r}; valid choices: {', '.join(DEVICES)}")
-    for role in ("policy", "q"):
-        arch = getattr(cfg, f"{role}_arch")
-        if arch not in nets.ARCHS:
-            raise ConfigError(f"unknown {role} arch {arch!r}; valid choices: {', '.join(sorted(nets.ARCHS))}")
-        Budget(f"{role} depth", getattr(cfg, f"{role}_depth")).check()
-        Budget(f"{role} width", getattr(cfg, f"{role}_width")).check()
-    Budget("steps", cfg.steps).check()
-    Budget("eval_every", cfg.eval_every).check()
-    Budget("eval_episodes", cfg.eval_episodes).check()
-    Budget("action_repeat", cfg.action_repeat, minimum=0).check()
-    Budget("srank_samples", cfg.srank_samples).check()
-    if not cfg.seeds:
-        raise ConfigError("seeds must name at least one seed, e.g. 0,1,2")
-    for s in cfg.seeds:
-        Budget("seed", s, minimum=0).check()
-    if len(set(cfg.seeds)) != len(cfg.seeds):
-        raise ConfigError(f"duplicate seeds in {list(cfg.seeds)}; each seed may appear once")
-    envs.check_spec(cfg.env, cfg.obs)
-    if cfg.obs == "pixels" and cfg.algo != "curl":
-        raise ConfigError(f"obs 'pixels' needs algo 'curl', got {cfg.algo!r}; for {cfg.algo!r} use obs 'states'")
-    if cfg.algo == "curl" and cfg.obs != "pixels":
-        raise ConfigError("algo 'curl' learns from pixels; pass obs 'pixels'")
-    agents.hp_class(cfg.algo).resolve(cfg.hp_dict)  # unknown hyperparameter names fail here
-    return cfg
-
-
 def parse_seeds(text: str) -> tuple[int, ...]:
     """`0,1,2` or `0-4` (inclusive) -> (0, 1, 2...). Malformed text raises ConfigError."""
     seeds: list[int] = []
@@ -208,5 +178,3 @@ class HParams:
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
-
-_ = field  # re-exported for agent configs

@@ -60,7 +60,7 @@ def _resolved(declared_json: str) -> str:
 
 def env_settings(cfg: RunConfig) -> dict[str, Any]:
     """The keyword settings of `envs.make`/`envs.describe` that a RunConfig carries besides env, obs and repeat."""
-    return {"render_quality": cfg.render_quality} if hasattr(cfg, "render_quality") else {}
+    return {"render_quality": cfg.render_quality}
 
 
 def resolved(cfg: RunConfig) -> dict[str, Any]:

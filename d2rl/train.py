@@ -1,9 +1,17 @@
 """The training loop: K packed seeds, each with its own environment, replay and random streams.
 
-Read top to bottom: build envs and agent, maybe resume, then for every environment step act
-(uniform random during the start steps), store, update, and at every evaluation point evaluate,
-measure srank, flush metrics and checkpoint. A checkpoint holds everything needed to continue:
-weights, optimizers, replay, random states, step and the MLflow run ids.
+One iteration is the algorithm box of an off-policy actor-critic paper:
+
+    act           uniform random during the start steps, else the exploring policy
+    step envs     one agent decision per member (= action-repeat environment steps); finished episodes restart
+    store         the transition goes into every member's own replay
+    update        `updates_per_step` gradient updates once the replay holds a batch
+    log           every LOG_EVERY steps: mean losses per member (a non-finite one fails that member)
+    evaluate      every `eval_every` steps: deterministic return, srank, then a checkpoint
+
+A checkpoint holds everything needed to continue: weights, optimisers, replay, random streams (actions and
+srank samples), step and the MLflow run ids. Budgets count environment steps after action repeat (the
+paper's "100K step score").
 """
 
 from __future__ import annotations
@@ -12,6 +20,7 @@ import math
 import os
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -19,38 +28,130 @@ import numpy as np
 import torch
 
 from d2rl import agents, envs, identity, runtime
-from d2rl.config import RunConfig, validate
+from d2rl.config import RunConfig
 from d2rl.tracking import Sink, run_tags, write_json
+from d2rl.validate import validate
 
 EVAL_SEED_OFFSET = 10_000  # evaluation envs get their own seeds, apart from the training envs
 LOG_EVERY = 1_000  # environment steps between train-metric points
+PHASES = ("act", "env", "update", "eval", "log")
+"""Where a run's wall time goes, logged as `perf/time_<phase>`."""
 
 
-class NumericalFault(RuntimeError):
-    pass
+# ---- what a run is made of ---------------------------------------------------------------------------
+@dataclass
+class Members:
+    """The K packed members of one run: their environments, the packed agent, replay and random streams."""
+
+    cfg: RunConfig
+    hp: Any
+    agent: Any
+    replay: Any
+    train_envs: list
+    eval_envs: list[list]
+    action_rngs: list[np.random.Generator]
+    srank_rngs: list[np.random.Generator]
+    repeat: int
+    """Environment steps per agent decision."""
+
+    @property
+    def K(self) -> int:
+        return len(self.cfg.seeds)
+
+    @property
+    def device(self) -> torch.device:
+        return torch.device(self.cfg.device)
 
 
-def _member_slice(sd: dict[str, torch.Tensor], k: int, K: int) -> dict[str, torch.Tensor]:
-    """Member k's tensors from a packed state dict (leading axis K*m becomes m)."""
-    out = {}
-    for name, t in sd.items():
-        m = t.shape[0] // K
-        out[name] = t[k * m : (k + 1) * m].contiguous()
-    return out
+@dataclass
+class Progress:
+    """Where the loop stands: step, the members' current observations and episodes, and who has failed."""
+
+    step: int
+    resets: int
+    obs: np.ndarray
+    ep_ret: np.ndarray
+    ep_len: np.ndarray
+    first: np.ndarray
+    """The observation starts an episode (the pixel replay stores its frame stack)."""
+    failed: dict[int, str] = field(default_factory=dict)
+    acc: dict[str, torch.Tensor] = field(default_factory=dict)
+    """Sums of update metrics since the last train log, and how many updates they sum (n_acc)."""
+    n_acc: int = 0
+    t_log: float = field(default_factory=time.perf_counter)
+    s_log: int = 0
+    last_eval: float = float("nan")
+    final: np.ndarray | None = None
+    """The latest evaluation's mean return per member."""
 
 
-def save_weights(agent: Any, k: int, path: Path) -> Path:
-    """Final weights of member k as safetensors (no pickle): ``<module>.<param>`` keys."""
-    from safetensors.torch import save_file
+class Clock:
+    """Wall time per phase: ``with clock("act"): ...`` adds the block's time to ``clock.seconds["act"]``."""
 
-    tensors = {}
-    for mod_name, mod in agent.modules().items():
-        for name, t in _member_slice(mod.state_dict(), k, agent.K).items():
-            tensors[f"{mod_name}.{name}"] = t.detach().cpu()
-    save_file(tensors, str(path))
-    return path
+    def __init__(self) -> None:
+        self.seconds = dict.fromkeys(PHASES, 0.0)
+
+    def __call__(self, phase: str) -> Clock:
+        self._phase = phase
+        return self
+
+    def __enter__(self) -> None:
+        self._t0 = time.perf_counter()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.seconds[self._phase] += time.perf_counter() - self._t0
 
 
+def make_replay(cfg: RunConfig, hp: Any, obs_shape: tuple[int, ...], act_dim: int, repeat: int = 1):
+    """One packed replay of K member buffers, no larger than the run's number of agent decisions."""
+    capacity = max(1, min(hp.buffer_size, math.ceil(cfg.steps / repeat)))
+    if cfg.obs == "pixels":
+        from d2rl.replay_pixels import FrameReplay
+
+        return FrameReplay(len(cfg.seeds), capacity, obs_shape, act_dim, list(cfg.seeds), device=cfg.device)
+    from d2rl.replay import ReplayBuffer
+
+    return ReplayBuffer(len(cfg.seeds), capacity, obs_shape, act_dim, list(cfg.seeds), device=cfg.device)
+
+
+def eval_seed(seed: int, episode: int, resets: int = 0) -> int:
+    """Seed of evaluation environment ``episode`` of a member: apart from training seeds and each other."""
+    return int(np.random.SeedSequence([seed, EVAL_SEED_OFFSET, episode, resets]).generate_state(1)[0])
+
+
+def env_kwargs(cfg: RunConfig) -> dict[str, Any]:
+    """The arguments of `envs.make` and `envs.describe` that the config decides."""
+    return {"obs": cfg.obs, "action_repeat": cfg.action_repeat, **identity.env_settings(cfg)}
+
+
+def build(cfg: RunConfig) -> Members:
+    """Every member's training and evaluation envs, the packed agent, the replay and the seeded streams."""
+    seeds = list(cfg.seeds)
+    hp = agents.hp_class(cfg.algo).resolve(cfg.hp_dict)
+    make_env = lambda s: envs.make(cfg.env, seed=s, **env_kwargs(cfg))
+    train_envs = [make_env(s) for s in seeds]
+    parallel = cfg.eval_episodes if cfg.obs == "states" else 1  # pixels: one renderer per member
+    eval_envs = [[make_env(eval_seed(s, e)) for e in range(parallel)] for s in seeds]
+    repeat = int(envs.describe(cfg.env, **env_kwargs(cfg))["env_action_repeat"])
+    obs_shape = train_envs[0].observation_space.shape
+    act_dim = train_envs[0].action_space.shape[0]
+    with torch.random.fork_rng(devices=[]):
+        agent = agents.make(cfg, obs_shape, act_dim)
+    return Members(cfg=cfg, hp=hp, agent=agent, replay=make_replay(cfg, hp, obs_shape, act_dim, repeat),
+                   train_envs=train_envs, eval_envs=eval_envs,
+                   action_rngs=[np.random.default_rng([s, 0xAC7]) for s in seeds],
+                   srank_rngs=[np.random.default_rng([s, 0x5A2]) for s in seeds], repeat=repeat)
+
+
+def run_params(m: Members) -> dict[str, Any]:
+    """What the run logs as MLflow params: declared settings, resolved hyperparameters, the env as built."""
+    cfg = m.cfg
+    return {**{f"cfg.{k}": v for k, v in cfg.to_dict().items() if k != "hp"},
+            **{f"hp.{k}": v for k, v in m.hp.to_dict().items()},
+            **{f"env.{k}": v for k, v in envs.describe(cfg.env, **env_kwargs(cfg)).items()}}
+
+
+# ---- checkpoints -------------------------------------------------------------------------------------
 def _atomic_save(obj: Any, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
@@ -70,20 +171,208 @@ def load_checkpoint(path: Path) -> dict:
     return torch.load(path, map_location="cpu", weights_only=True)
 
 
-def make_replay(cfg: RunConfig, hp: Any, obs_shape: tuple[int, ...], act_dim: int, repeat: int = 1):
-    capacity = max(1, min(hp.buffer_size, math.ceil(cfg.steps / repeat)))
-    if cfg.obs == "pixels":
-        from d2rl.replay_pixels import FrameReplay
-
-        return FrameReplay(len(cfg.seeds), capacity, obs_shape, act_dim, list(cfg.seeds), device=cfg.device)
-    from d2rl.replay import ReplayBuffer
-
-    return ReplayBuffer(len(cfg.seeds), capacity, obs_shape, act_dim, list(cfg.seeds), device=cfg.device)
+def save_checkpoint(m: Members, p: Progress, run_ids: list[str], path: Path) -> None:
+    _atomic_save({"step": p.step, "config_hash": identity.trial_hash(m.cfg), "agent": m.agent.state_dict(),
+                  "replay": m.replay.state_dict(), "run_ids": list(run_ids), "resets": p.resets,
+                  "action_rngs": [r.bit_generator.state for r in m.action_rngs]}, path)
 
 
-def eval_seed(seed: int, episode: int, resets: int = 0) -> int:
-    """Seed of evaluation environment ``episode`` of a member: apart from training seeds and each other."""
-    return int(np.random.SeedSequence([seed, EVAL_SEED_OFFSET, episode, resets]).generate_state(1)[0])
+def restore(m: Members, path: Path) -> tuple[int, list[str], int]:
+    """Load a checkpoint into the members; returns (step, run ids, resets so far)."""
+    state = load_checkpoint(path)
+    if state["config_hash"] != identity.trial_hash(m.cfg):
+        raise RuntimeError(f"checkpoint {path} belongs to another config; remove it or use another ckpt_dir")
+    m.agent.load_state_dict(state["agent"])
+    m.replay.load_state_dict(state["replay"])
+    for rng, st in zip(m.action_rngs, state["action_rngs"]):
+        rng.bit_generator.state = st
+    return int(state["step"]), state["run_ids"], int(state["resets"]) + 1
+
+
+# ---- training ----------------------------------------------------------------------------------------
+def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: bool = True,
+          progress: bool = True, tags: dict[str, str] | None = None) -> list[dict]:
+    """Train every member of ``cfg.seeds``; return one summary per member."""
+    validate(cfg)
+    runtime.configure()
+    m = build(cfg)
+    step, run_ids, resets = 0, None, 0
+    ckpt = Path(ckpt_dir) / "checkpoint.pt" if ckpt_dir else None
+    if resume and ckpt is not None and ckpt.exists():
+        step, run_ids, resets = restore(m, ckpt)
+    run_ids = sink.open(cfg, tags or {}, run_params(m), run_ids=run_ids)
+    try:
+        return _loop(m, sink, run_ids, step, resets, ckpt, progress)
+    except BaseException as e:  # a crash marks the runs FAILED (a SIGKILL leaves them RUNNING: resumable)
+        for k in range(m.K):
+            try:
+                sink.close(k, status="FAILED", reason=f"{type(e).__name__}: {e}")
+            except Exception as close_error:  # noqa: BLE001 - the original error matters more
+                print(f"could not mark run {k} FAILED: {close_error}")
+        raise
+
+
+def _loop(m: Members, sink: Sink, run_ids: list[str], step: int, resets: int, ckpt: Path | None,
+          progress: bool) -> list[dict]:
+    cfg = m.cfg
+    p = start(m, step, resets)
+    bar = _progress_bar(m, step) if progress else None
+    clock = Clock()
+    while p.step < cfg.steps:
+        prev = p.step
+        with clock("act"):
+            act = choose_actions(m, p)
+        with clock("env"):
+            transition = step_envs(m, p, act, sink)
+            store(m, transition)
+        with clock("update"):
+            update(m, p)
+        with clock("log"):
+            if _crossed(prev, p.step, LOG_EVERY) or p.step >= cfg.steps:
+                log_train(m, p, sink, bar)
+        if _crossed(prev, p.step, cfg.eval_every) or p.step >= cfg.steps:
+            with clock("eval"):
+                scores = evaluate_members(m, p)
+            with clock("log"):
+                log_eval(m, p, sink, scores, bar)
+                if ckpt is not None:
+                    save_checkpoint(m, p, run_ids, ckpt)
+        with clock("log"):
+            if bar is not None:
+                bar.update(p.step - prev)
+        if len(p.failed) == m.K:
+            break
+    if bar is not None:
+        bar.close()
+    split = {f"perf/time_{n}": v for n, v in clock.seconds.items()}
+    for k in range(m.K):
+        if k not in p.failed:
+            sink.log(k, {**split, "perf/time_total": sum(clock.seconds.values())}, p.step)
+    return _finish(m, sink, run_ids, p, split)
+
+
+def _crossed(prev: int, step: int, every: int) -> bool:
+    """A multiple of `every` lies in (prev, step]: the last decision reached a logging or evaluation point."""
+    return step // every > prev // every
+
+
+def _progress_bar(m: Members, step: int):
+    from tqdm import tqdm
+
+    return tqdm(total=m.cfg.steps, initial=step, unit="step", dynamic_ncols=True, mininterval=1.0,
+                desc=f"{m.cfg.algo}-{m.cfg.arch_label()} {m.cfg.env} x{m.K}")
+
+
+def start(m: Members, step: int, resets: int) -> Progress:
+    """Fresh episodes for every member; a resumed run seeds them from (seed, resets) so resuming is repeatable."""
+    seeds = list(m.cfg.seeds)
+    obs = np.stack([e.reset(seed=s + 7919 * resets if resets else s)[0] for e, s in zip(m.train_envs, seeds)])
+    if resets:
+        for row, s in zip(m.eval_envs, seeds):
+            for e, env in enumerate(row):
+                env.reset(seed=eval_seed(s, e, resets))
+    return Progress(step=step, resets=resets, obs=obs, ep_ret=np.zeros(m.K), ep_len=np.zeros(m.K, dtype=int),
+                    first=np.ones(m.K, dtype=bool), s_log=step)
+
+
+def choose_actions(m: Members, p: Progress) -> np.ndarray:
+    """Uniform random actions during the start steps (each member's own stream), else the exploring policy."""
+    if p.step < m.hp.start_steps:
+        act_dim = m.train_envs[0].action_space.shape[0]
+        return np.stack([rng.uniform(-1.0, 1.0, act_dim) for rng in m.action_rngs]).astype(np.float32)
+    act = m.agent.act(torch.as_tensor(p.obs, device=m.device), explore=True).cpu().numpy()
+    return np.nan_to_num(act, nan=0.0)  # a FAILED member (NaN weights) keeps its simulator valid
+
+
+def step_envs(m: Members, p: Progress, act: np.ndarray, sink: Sink) -> dict[str, np.ndarray]:
+    """Step every member's env once; log and restart finished episodes; advance `p.step` by the repeat.
+
+    Returns the transition to store (its `next_obs` is the episode's last observation, not the restart's).
+    """
+    K = m.K
+    next_obs, reached = np.empty_like(p.obs), np.empty_like(p.obs)
+    rew, term = np.zeros(K, np.float32), np.zeros(K, np.float32)
+    for k, env in enumerate(m.train_envs):
+        o, r, te, tr, _ = env.step(act[k])
+        rew[k], term[k], reached[k] = r, float(te), o
+        p.ep_ret[k] += r
+        p.ep_len[k] += 1
+        if te or tr:
+            if k not in p.failed:
+                sink.log(k, {"train/episode_return": p.ep_ret[k], "train/episode_length": p.ep_len[k]}, p.step + 1)
+            p.ep_ret[k], p.ep_len[k] = 0.0, 0
+            o, _ = env.reset()
+        next_obs[k] = o
+    transition = {"obs": p.obs, "act": act, "rew": rew, "next_obs": reached, "term": term, "first": p.first}
+    p.obs, p.first = next_obs, p.ep_len == 0
+    p.step += m.repeat
+    return transition
+
+
+def store(m: Members, t: dict[str, np.ndarray]) -> None:
+    """Add one transition per member to the packed replay."""
+    as_t = lambda x: torch.as_tensor(x, device=m.device)
+    m.replay.add(as_t(t["obs"]), as_t(t["act"]), as_t(t["rew"]), as_t(t["next_obs"]), as_t(t["term"]),
+                 first=t["first"])
+
+
+def update(m: Members, p: Progress) -> None:
+    """`updates_per_step` gradient updates once the replay holds a batch (and, for an algorithm that waits,
+    after the start steps); the last update's metrics are summed for the next train log."""
+    hp = m.hp
+    if m.replay.size < hp.batch_size or not (getattr(hp, "update_during_start", True) or p.step > hp.start_steps):
+        return
+    for _ in range(hp.updates_per_step):
+        out = m.agent.update(m.replay.sample(hp.batch_size))
+    for name, v in out.items():
+        p.acc[name] = p.acc[name] + v if name in p.acc else v.clone()
+    p.n_acc += 1
+
+
+def log_train(m: Members, p: Progress, sink: Sink, bar: Any) -> None:
+    """Mean update metrics since the last log and the steps per second; a non-finite metric fails its member."""
+    now = time.perf_counter()
+    sps = (p.step - p.s_log) / max(now - p.t_log, 1e-9)
+    p.t_log, p.s_log = now, p.step
+    means = {n: (v / p.n_acc).cpu().numpy() for n, v in p.acc.items()} if p.n_acc else {}
+    for k in range(m.K):
+        if k in p.failed:
+            continue
+        row = {n: float(v[k]) for n, v in means.items()}
+        bad = [n for n, v in row.items() if not math.isfinite(v)]
+        if bad:
+            p.failed[k] = f"non-finite {', '.join(bad)} at step {p.step}"
+            continue
+        sink.log(k, {**row, "perf/sps": sps}, p.step)
+    p.acc, p.n_acc = {}, 0
+    if bar is not None:
+        bar.set_postfix(sps=f"{sps * m.K:.0f}", eval=f"{p.last_eval:.1f}")
+
+
+def evaluate_members(m: Members, p: Progress) -> tuple[np.ndarray, np.ndarray, dict[str, list[int]]]:
+    """Fail members with non-finite weights (they would break evaluation and srank), then evaluate and srank."""
+    for k in range(m.K):
+        if k not in p.failed and not _weights_finite(m.agent, k):
+            p.failed[k] = f"non-finite weights at step {p.step}"
+    mean, sd = evaluate(m.agent, m.eval_envs, m.cfg.eval_episodes, m.device)
+    try:
+        sr = srank_batch(m.agent, m.replay, m.cfg.srank_samples, m.srank_rngs)
+    except torch.linalg.LinAlgError:  # a failed member's NaN features: no srank point for anyone this time
+        sr = {}
+    return mean, sd, sr
+
+
+def log_eval(m: Members, p: Progress, sink: Sink, scores: tuple, bar: Any) -> None:
+    mean, sd, sr = scores
+    for k in range(m.K):
+        if k not in p.failed:
+            sink.log(k, {"eval/return": mean[k], "eval/return_std": sd[k], **{n: v[k] for n, v in sr.items()}},
+                     p.step)
+    p.final = mean
+    p.last_eval = float(np.mean([mean[k] for k in range(m.K) if k not in p.failed] or [float("nan")]))
+    sink.flush()
+    if bar is not None:
+        bar.set_postfix(eval=f"{p.last_eval:.1f}")
 
 
 def evaluate(agent: Any, eval_envs: list[list], episodes: int, device: torch.device) -> tuple[np.ndarray, np.ndarray]:
@@ -121,197 +410,6 @@ def evaluate(agent: Any, eval_envs: list[list], episodes: int, device: torch.dev
     return arr.mean(1), arr.std(1)
 
 
-def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: bool = True,
-          progress: bool = True, tags: dict[str, str] | None = None) -> list[dict]:
-    """Train every member of ``cfg.seeds``; return one summary per member."""
-    validate(cfg)
-    runtime.configure()
-    K, seeds = len(cfg.seeds), list(cfg.seeds)
-    hp = agents.hp_class(cfg.algo).resolve(cfg.hp_dict)
-    make_env = lambda s: envs.make(cfg.env, seed=s, obs=cfg.obs, action_repeat=cfg.action_repeat)
-    train_envs = [make_env(s) for s in seeds]
-    parallel = cfg.eval_episodes if cfg.obs == "states" else 1  # pixels: one renderer per member
-    eval_envs = [[make_env(eval_seed(s, e)) for e in range(parallel)] for s in seeds]
-    # budgets count environment steps after action repeat (the paper's "100K step score"): one agent
-    # decision advances `step` by the repeat
-    repeat = int(envs.describe(cfg.env, cfg.obs, cfg.action_repeat)["env_action_repeat"])
-    obs_shape = train_envs[0].observation_space.shape
-    act_dim = train_envs[0].action_space.shape[0]
-    with torch.random.fork_rng(devices=[]):
-        agent = agents.make(cfg, obs_shape, act_dim)
-    replay = make_replay(cfg, hp, obs_shape, act_dim, repeat)
-    action_rngs = [np.random.default_rng([s, 0xAC7]) for s in seeds]
-    srank_rngs = [np.random.default_rng([s, 0x5A2]) for s in seeds]
-
-    step, run_ids, resets = 0, None, 0
-    ckpt = Path(ckpt_dir) / "checkpoint.pt" if ckpt_dir else None
-    if resume and ckpt is not None and ckpt.exists():
-        state = load_checkpoint(ckpt)
-        if state["config_hash"] != identity.trial_hash(cfg):
-            raise RuntimeError(f"checkpoint {ckpt} belongs to another config; remove it or use another ckpt_dir")
-        agent.load_state_dict(state["agent"])
-        replay.load_state_dict(state["replay"])
-        for rng, st in zip(action_rngs, state["action_rngs"]):
-            rng.bit_generator.state = st
-        step, run_ids, resets = int(state["step"]), state["run_ids"], int(state["resets"]) + 1
-
-    params = {**{f"cfg.{k}": v for k, v in cfg.to_dict().items() if k != "hp"},
-              **{f"hp.{k}": v for k, v in hp.to_dict().items()},
-              **{f"env.{k}": v for k, v in envs.describe(cfg.env, cfg.obs, cfg.action_repeat).items()}}
-    run_ids = sink.open(cfg, tags or {}, params, run_ids=run_ids)
-    try:
-        return _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_rngs, srank_rngs,
-                     step, resets, ckpt, progress, repeat)
-    except BaseException as e:  # a crash marks the runs FAILED (a SIGKILL leaves them RUNNING: resumable)
-        for k in range(K):
-            try:
-                sink.close(k, status="FAILED", reason=f"{type(e).__name__}: {e}")
-            except Exception as close_error:  # noqa: BLE001 - the original error matters more
-                print(f"could not mark run {k} FAILED: {close_error}")
-        raise
-
-
-def _loop(cfg, agent, sink, run_ids, hp, train_envs, eval_envs, replay, action_rngs, srank_rngs,
-          step, resets, ckpt, progress, repeat: int = 1) -> list[dict]:
-    K, seeds, device = len(cfg.seeds), list(cfg.seeds), torch.device(cfg.device)
-    act_dim = train_envs[0].action_space.shape[0]
-    failed: dict[int, str] = {}
-    mean = None
-
-    # A resumed run starts fresh episodes, seeded from (seed, step) so that resuming is repeatable.
-    obs = np.stack([e.reset(seed=s + 7919 * resets if resets else s)[0] for e, s in zip(train_envs, seeds)])
-    if resets:
-        for row, s in zip(eval_envs, seeds):
-            for e, env in enumerate(row):
-                env.reset(seed=eval_seed(s, e, resets))
-    ep_ret, ep_len = np.zeros(K), np.zeros(K, dtype=int)
-    first = np.ones(K, dtype=bool)  # the observation starts an episode (pixel replay stores its stack)
-    acc: dict[str, torch.Tensor] = {}
-    n_acc, t_log, s_log = 0, time.perf_counter(), step
-    last_eval = float("nan")
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=cfg.steps, initial=step, unit="step", dynamic_ncols=True, mininterval=1.0,
-                   desc=f"{cfg.algo}-{cfg.arch_label()} {cfg.env} x{K}")
-    start_steps, update_during_start = hp.start_steps, getattr(hp, "update_during_start", True)
-    # wall time per phase, to show where a run spends it (speed issue: evaluation and logging overhead)
-    clock = dict.fromkeys(("act", "env", "update", "eval", "log"), 0.0)
-    tick = time.perf_counter
-
-    while step < cfg.steps:
-        # ---- act ---------------------------------------------------------------------------
-        t0 = tick()
-        if step < start_steps:
-            act = np.stack([rng.uniform(-1.0, 1.0, act_dim) for rng in action_rngs]).astype(np.float32)
-        else:
-            act = agent.act(torch.as_tensor(obs, device=device), explore=True).cpu().numpy()
-            act = np.nan_to_num(act, nan=0.0)  # a FAILED member (NaN weights) keeps its simulator valid
-        # ---- step every member's environment ----------------------------------------------
-        t1 = tick()
-        clock["act"] += t1 - t0
-        next_obs = np.empty_like(obs)
-        rew, term = np.zeros(K, np.float32), np.zeros(K, np.float32)
-        store_next = np.empty_like(obs)
-        for k, env in enumerate(train_envs):
-            o, r, te, tr, _ = env.step(act[k])
-            rew[k], term[k] = r, float(te)
-            store_next[k] = o
-            ep_ret[k] += r
-            ep_len[k] += 1
-            if te or tr:
-                if k not in failed:
-                    sink.log(k, {"train/episode_return": ep_ret[k], "train/episode_length": ep_len[k]}, step + 1)
-                ep_ret[k], ep_len[k] = 0.0, 0
-                o, _ = env.reset()
-            next_obs[k] = o
-        replay.add(torch.as_tensor(obs, device=device), torch.as_tensor(act, device=device),
-                   torch.as_tensor(rew, device=device), torch.as_tensor(store_next, device=device),
-                   torch.as_tensor(term, device=device), first=first)
-        first = ep_len == 0
-        obs = next_obs
-        prev, step = step, step + repeat
-        # ---- learn ---------------------------------------------------------------------------
-        t2 = tick()
-        clock["env"] += t2 - t1
-        if replay.size >= hp.batch_size and (update_during_start or step > start_steps):
-            for _ in range(hp.updates_per_step):
-                out = agent.update(replay.sample(hp.batch_size))
-            for name, v in out.items():
-                acc[name] = acc[name] + v if name in acc else v.clone()
-            n_acc += 1
-        t3 = tick()
-        clock["update"] += t3 - t2
-        # ---- log -----------------------------------------------------------------------------
-        if step // LOG_EVERY > prev // LOG_EVERY or step >= cfg.steps:
-            now = time.perf_counter()
-            sps = (step - s_log) / max(now - t_log, 1e-9)
-            t_log, s_log = now, step
-            means = {n: (v / n_acc).cpu().numpy() for n, v in acc.items()} if n_acc else {}
-            for k in range(K):
-                if k in failed:
-                    continue
-                row = {n: float(v[k]) for n, v in means.items()}
-                bad = [n for n, v in row.items() if not math.isfinite(v)]
-                if bad:
-                    failed[k] = f"non-finite {', '.join(bad)} at step {step}"
-                    continue
-                sink.log(k, {**row, "perf/sps": sps}, step)
-            acc, n_acc = {}, 0
-            if bar is not None:
-                bar.set_postfix(sps=f"{sps * K:.0f}", eval=f"{last_eval:.1f}")
-        # ---- evaluate, srank, checkpoint ---------------------------------------------------
-        if step // cfg.eval_every > prev // cfg.eval_every or step >= cfg.steps:
-            t4 = tick()
-            for k in range(K):  # before evaluation and srank, which a member's NaN weights would break
-                if k not in failed and not _weights_finite(agent, k):
-                    failed[k] = f"non-finite weights at step {step}"
-            mean, sd = evaluate(agent, eval_envs, cfg.eval_episodes, device)
-            try:
-                sr = srank_batch(agent, replay, cfg.srank_samples, srank_rngs)
-            except torch.linalg.LinAlgError:  # a failed member's NaN features: no srank point for anyone this time
-                sr = {}
-            t_eval = tick() - t4
-            clock["eval"] += t_eval
-            t3 += t_eval  # evaluation is not logging
-            for k in range(K):
-                if k in failed:
-                    continue
-                sink.log(k, {"eval/return": mean[k], "eval/return_std": sd[k],
-                             **{n: v[k] for n, v in sr.items()}}, step)
-            last_eval = float(np.mean([mean[k] for k in range(K) if k not in failed] or [float("nan")]))
-            sink.flush()
-            if bar is not None:
-                bar.set_postfix(eval=f"{last_eval:.1f}")
-            if ckpt is not None:
-                _atomic_save({"step": step, "config_hash": identity.trial_hash(cfg), "agent": agent.state_dict(),
-                              "replay": replay.state_dict(), "run_ids": list(run_ids), "resets": resets,
-                              "action_rngs": [r.bit_generator.state for r in action_rngs]}, ckpt)
-        if bar is not None:
-            bar.update(step - prev)
-        clock["log"] += tick() - t3
-        if len(failed) == K:
-            break
-
-    if bar is not None:
-        bar.close()
-    total = sum(clock.values())
-    split = {f"perf/time_{n}": v for n, v in clock.items()}
-    for k in range(K):
-        if k not in failed:
-            sink.log(k, {**split, "perf/time_total": total}, step)
-    return _finish(cfg, agent, sink, run_ids, failed, mean, split)
-
-
-def _weights_finite(agent: Any, k: int) -> bool:
-    for mod in agent.modules().values():
-        for t in _member_slice(mod.state_dict(), k, agent.K).values():
-            if not torch.isfinite(t).all():
-                return False
-    return True
-
-
 @torch.no_grad()
 def srank_batch(agent: Any, replay: Any, n: int, rngs: list) -> dict[str, list[int]]:
     """srank over a fixed batch: the same replay rows (drawn once per evaluation, seeded) per member."""
@@ -322,22 +420,51 @@ def srank_batch(agent: Any, replay: Any, n: int, rngs: list) -> dict[str, list[i
     return agent.srank_metrics(b["obs"], b["act"])
 
 
-def _finish(cfg: RunConfig, agent: Any, sink: Sink, run_ids: list[str], failed: dict[int, str],
-            final: Any, split: dict[str, float]) -> list[dict]:
-    out = []
+# ---- the end of a run --------------------------------------------------------------------------------
+def _member_slice(sd: dict[str, torch.Tensor], k: int, K: int) -> dict[str, torch.Tensor]:
+    """Member k's tensors from a packed state dict (leading axis K*m becomes m)."""
+    out = {}
+    for name, t in sd.items():
+        m = t.shape[0] // K
+        out[name] = t[k * m : (k + 1) * m].contiguous()
+    return out
+
+
+def _weights_finite(agent: Any, k: int) -> bool:
+    for mod in agent.modules().values():
+        for t in _member_slice(mod.state_dict(), k, agent.K).values():
+            if not torch.isfinite(t).all():
+                return False
+    return True
+
+
+def save_weights(agent: Any, k: int, path: Path) -> Path:
+    """Final weights of member k as safetensors (no pickle): ``<module>.<param>`` keys."""
+    from safetensors.torch import save_file
+
+    tensors = {}
+    for mod_name, mod in agent.modules().items():
+        for name, t in _member_slice(mod.state_dict(), k, agent.K).items():
+            tensors[f"{mod_name}.{name}"] = t.detach().cpu()
+    save_file(tensors, str(path))
+    return path
+
+
+def _finish(m: Members, sink: Sink, run_ids: list[str], p: Progress, split: dict[str, float]) -> list[dict]:
+    """Close every member's run: weights and config as artifacts for the finished, the reason for the failed."""
+    cfg, out = m.cfg, []
     with tempfile.TemporaryDirectory() as tmp:
         for k, seed in enumerate(cfg.seeds):
-            if k in failed:
-                sink.close(k, status="FAILED", reason=failed[k])
+            if k in p.failed:
+                sink.close(k, status="FAILED", reason=p.failed[k])
             else:
-                w = save_weights(agent, k, Path(tmp) / "weights.safetensors")
+                w = save_weights(m.agent, k, Path(tmp) / "weights.safetensors")
                 sink.log_artifact(k, w)
-                c = write_json(Path(tmp) / "config.json",
-                               {**cfg.for_seed(seed).to_dict(), "tags": run_tags(cfg, seed),
-                                "hp_resolved": agents.hp_class(cfg.algo).resolve(cfg.hp_dict).to_dict()})
+                c = write_json(Path(tmp) / "config.json", {**cfg.for_seed(seed).to_dict(), "tags": run_tags(cfg, seed),
+                                                           "hp_resolved": m.hp.to_dict()})
                 sink.log_artifact(k, c)
                 sink.close(k, status="FINISHED")
-            out.append({"run_id": run_ids[k], "seed": seed, "status": "FAILED" if k in failed else "FINISHED",
-                        "final_return": None if final is None or k in failed else float(final[k]),
-                        "reason": failed.get(k), "time": split})
+            out.append({"run_id": run_ids[k], "seed": seed, "status": "FAILED" if k in p.failed else "FINISHED",
+                        "final_return": None if p.final is None or k in p.failed else float(p.final[k]),
+                        "reason": p.failed.get(k), "time": split})
     return out

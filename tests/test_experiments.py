@@ -38,7 +38,7 @@ def test_all_ten_load(arts):
         raw = yaml.safe_load((REPO / "experiments" / f"{name}.yaml").read_text())
         assert raw["name"] == name and a.kind in E.KINDS and a.claims and a.title
         assert a.baseline in a.labels and a.treatment in a.labels
-        for p in E.PROFILES:
+        for p in E.REQUIRED_PROFILES:
             prof = a.profile(p)
             assert prof.seeds and prof.steps > 0 and prof.score_steps
             assert all(s % prof.eval_every == 0 for s in prof.score_steps)
@@ -101,7 +101,7 @@ def test_seed_override(arts):
 def test_table3_reuses_figure4(arts):
     t3, f4 = arts["table3"], arts["figure4"]
     assert t3.reuses == "figure4" and not t3.profiles and t3.metric.startswith("srank/")
-    for p in E.PROFILES:
+    for p in E.REQUIRED_PROFILES:
         td3 = {h: v for h, v in f4.member_hashes(p).items() if v[0].startswith("TD3")}
         assert t3.member_hashes(p) == td3
         assert all(t.tags["artifact"] == "figure4" for t in t3.trials(p))
@@ -121,12 +121,11 @@ def test_quick_budgets_fit_the_machine(arts):
 
 
 def test_missing_names_unbuilt_pieces(arts):
-    for name in ("figure2", "figure3", "figure4", "figure6a", "figure6b", "table3"):
+    for name in ("figure2", "figure3", "figure4", "figure6a", "figure6b", "table2", "table3"):
         assert arts[name].missing("smoke") == [], name
     text = "\n".join(arts["figure5"].missing("paper"))
     for piece in ("'fetch'", "'manip'", "'antmaze'", "'robosuite'", "'ddpg_her'", "'hiro'"):
         assert piece in text
-    assert any("'rwrl'" in m for m in arts["table2"].missing("paper"))
 
 
 # ---- strictness ----------------------------------------------------------------------------------
@@ -163,6 +162,37 @@ def test_unknown_and_missing_profile(tmp_path, arts):
     d = _write(tmp_path, "figure2", lambda r: r["profiles"].pop("smoke"))
     with pytest.raises(ConfigError, match=r"missing key\(s\) \['smoke'\]"):
         E.load("figure2", d)
+
+
+def test_evidence_is_an_optional_profile(tmp_path, arts):
+    """No file declares `evidence` yet and all load; one that declares it gets its trials; `paper` stays required."""
+    assert "evidence" in E.PROFILES and "evidence" not in E.REQUIRED_PROFILES
+    assert all("evidence" not in a.profiles for a in arts.values())
+    with pytest.raises(ConfigError, match="unknown profile 'evidence' for figure2; valid profiles: paper, quick, smoke"):
+        arts["figure2"].trials("evidence")
+
+    def add_evidence(r):
+        r["profiles"]["evidence"] = {**r["profiles"]["quick"], "seeds": [0, 1, 2, 3, 4]}
+
+    d = _write(tmp_path, "figure2", add_evidence)
+    trials = E.load("figure2", d).trials("evidence")
+    assert len(trials) == 5 and all(t.cfg.seeds == (0, 1, 2, 3, 4) for t in trials)
+    assert trials[0].tags["profile"] == "evidence"
+    d = _write(tmp_path, "figure2", lambda r: r["profiles"].pop("paper"))
+    with pytest.raises(ConfigError, match=r"missing key\(s\) \['paper'\]"):
+        E.load("figure2", d)
+
+
+def test_render_quality_by_profile(tmp_path, arts):
+    """dm_control's own rendering for the paper profile, the fast one for reduced profiles, unless declared."""
+    t1 = arts["table1"]
+    assert {t.cfg.render_quality for t in t1.trials("paper")} == {"paper"}
+    assert {t.cfg.render_quality for p in ("quick", "smoke") for t in t1.trials(p)} == {"fast"}
+    d = _write(tmp_path, "table1", lambda r: r["profiles"]["quick"].update(render_quality="paper"))
+    assert {t.cfg.render_quality for t in E.load("table1", d).trials("quick")} == {"paper"}
+    d = _write(tmp_path, "table1", lambda r: r["profiles"]["smoke"].update(render_quality="ultra"))
+    with pytest.raises(ConfigError, match="profiles.smoke.render_quality.*'ultra'; valid choices: fast, paper"):
+        E.load("table1", d)
 
 
 @pytest.mark.parametrize("field,value,pattern", [

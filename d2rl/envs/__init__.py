@@ -22,14 +22,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as gym
 
-from d2rl.config import OBS_KINDS, ConfigError
+from d2rl.config import OBS_KINDS, RENDER_QUALITIES, ConfigError
 
 FAMILIES = ("gym", "dmc", "rwrl")
 """Families that `make` builds (`rwrl:<domain>-<task>-<level>`: d2rl.envs.rwrl)."""
 PLANNED_FAMILIES = ("fetch", "antmaze", "manip", "robosuite")
 """Families the paper needs (Figures 5, 7) that are declared but not built yet."""
-RENDER_QUALITIES = ("fast", "paper")
-"""`fast`: no shadows, no multisampling (about 4x faster on CPU); `paper`: dm_control defaults."""
 
 
 class NotBuildable(ConfigError):

@@ -1,0 +1,198 @@
+"""One experiment file -> an Artifact: top-level keys, variants, hyperparameter groups, paper values and
+profiles, each checked strictly (an unknown or repeated key or a wrong type raises ConfigError naming file
+and key)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from d2rl.config import OBS_KINDS, ConfigError
+from d2rl.experiments.artifact import Artifact, HPGroup, Variant
+from d2rl.experiments.checks import (
+    StrictLoader,
+    check_env,
+    check_keys,
+    fail,
+    hp_values,
+    read_int,
+    read_list,
+    read_str,
+)
+from d2rl.experiments.profiles import PROFILES, REQUIRED_PROFILES, Profile, parse_profile
+
+KINDS = ("figure", "table")
+CLAIMS = range(1, 10)
+"""Claim numbers of ../shared/specs/paper-matrix.md."""
+_TOP_KEYS_REQUIRED = ("name", "kind", "title", "claims", "metric", "envs", "variants", "baseline", "treatment")
+_TOP_KEYS_OPTIONAL = (
+    "metrics", "comparisons", "panels", "hyperparameters", "paper_values", "paper_source", "reuses", "profiles",
+    "notes",
+)
+_VARIANT_KEYS = ("label", "algo", "obs", "policy_arch", "policy_depth", "q_arch", "q_depth")
+_HP_GROUP_KEYS = ("algo", "source", "values", "envs", "note")
+_PANEL_KEYS = ("title", "env", "variants")
+
+
+def parse_variant(d: Any, where: str) -> Variant:
+    d = check_keys(d, where, _VARIANT_KEYS, _VARIANT_KEYS)
+    obs = read_str(d["obs"], f"{where}.obs")
+    if obs not in OBS_KINDS:
+        raise fail(f"{where}.obs", f"unknown obs {obs!r}; valid choices: {', '.join(OBS_KINDS)}")
+    return Variant(
+        label=read_str(d["label"], f"{where}.label"),
+        algo=read_str(d["algo"], f"{where}.algo"),
+        obs=obs,
+        policy_arch=read_str(d["policy_arch"], f"{where}.policy_arch"),
+        policy_depth=read_int(d["policy_depth"], f"{where}.policy_depth"),
+        q_arch=read_str(d["q_arch"], f"{where}.q_arch"),
+        q_depth=read_int(d["q_depth"], f"{where}.q_depth"),
+    )
+
+
+def parse_paper_values(pv: Any, where: str, envs: list[str], labels: list[str]) -> dict | None:
+    if pv is None:
+        return None
+    if not isinstance(pv, dict) or not pv:
+        raise fail(where, "expected {block: {env: {variant: value}}}, block = score step or network")
+    for block, per_env in pv.items():
+        if not isinstance(per_env, dict):
+            raise fail(f"{where}.{block}", f"expected a mapping env -> {{variant: value}}, got {per_env!r}")
+        for env, cells in per_env.items():
+            if env not in envs:
+                raise fail(f"{where}.{block}", f"{env!r} is not one of envs: {', '.join(envs)}")
+            if not isinstance(cells, dict):
+                raise fail(f"{where}.{block}.{env}", f"expected a mapping variant -> value, got {cells!r}")
+            for lab, val in cells.items():
+                cw = f"{where}.{block}.{env}.{lab}"
+                if lab not in labels:
+                    raise fail(cw, f"{lab!r} is not a variant label; labels: {', '.join(labels)}")
+                if isinstance(val, dict):
+                    check_keys(val, cw, ("mean", "sd", "bold"), ("mean",))
+                    val = val["mean"]
+                if isinstance(val, bool) or not isinstance(val, (int, float)):
+                    raise fail(cw, f"expected a number or {{mean, sd, bold}}, got {val!r}")
+    return pv
+
+
+def parse_hp_groups(raw: Any, where: str, algos: set[str], envs: set[str]) -> list[HPGroup]:
+    groups = []
+    general: dict[tuple[str, str], str] = {}
+    for i, g in enumerate(read_list(raw, where, nonempty=False)):
+        gw = f"{where}[{i}]"
+        g = check_keys(g, gw, _HP_GROUP_KEYS, ("algo", "source", "values"))
+        algo = read_str(g["algo"], f"{gw}.algo")
+        if algo not in algos:
+            raise fail(f"{gw}.algo", f"{algo!r} is no variant's algo; variants use: {', '.join(sorted(algos))}")
+        g_envs = tuple(check_env(e, f"{gw}.envs[{j}]") for j, e in enumerate(read_list(g.get("envs", []), gw, False)))
+        for e in g_envs:
+            if e not in envs:
+                raise fail(f"{gw}.envs", f"{e!r} is not one of this artifact's envs: {', '.join(sorted(envs))}")
+        values = hp_values(g["values"], f"{gw}.values")
+        if not g_envs:  # two general sources for one value would hide which one holds
+            for k in values:
+                if (algo, k) in general:
+                    raise fail(f"{gw}.values.{k}", f"{k} for {algo} is already set by group {general[algo, k]}")
+                general[algo, k] = gw
+        groups.append(HPGroup(algo=algo, source=read_str(g["source"], f"{gw}.source"), values=values, envs=g_envs,
+                              note=str(g.get("note", ""))))
+    return groups
+
+
+def load_file(path: str | Path, directory: str | Path | None = None, _stack: tuple[str, ...] = ()) -> Artifact:
+    """Read and validate one declaration; `reuses:` is resolved from `directory` (default: its folder)."""
+    path = Path(path)
+    where = str(path)
+    try:
+        raw = yaml.load(path.read_text(), Loader=StrictLoader)  # a SafeLoader: data only, no Python objects
+    except FileNotFoundError:
+        raise ConfigError(f"no experiment file {where}") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{where}: not valid YAML: {e}") from None
+    d = check_keys(raw, where, _TOP_KEYS_REQUIRED + _TOP_KEYS_OPTIONAL, _TOP_KEYS_REQUIRED)
+    name = read_str(d["name"], f"{where}: name")
+    if name != path.stem:
+        raise fail(where, f"name {name!r} differs from the file name {path.stem!r}")
+    kind = read_str(d["kind"], f"{where}: kind")
+    if kind not in KINDS:
+        raise fail(where, f"kind {kind!r}; valid choices: {', '.join(KINDS)}")
+    claims = [read_int(c, f"{where}: claims[{i}]") for i, c in enumerate(read_list(d["claims"], f"{where}: claims"))]
+    for c in claims:
+        if c not in CLAIMS:
+            raise fail(where, f"claim {c} is not one of the paper-matrix claims {CLAIMS.start}-{CLAIMS.stop - 1}")
+    envs = [check_env(e, f"{where}: envs[{i}]") for i, e in enumerate(read_list(d["envs"], f"{where}: envs"))]
+    if len(set(envs)) != len(envs):
+        raise fail(where, f"duplicate envs in {envs}")
+    raw_variants = read_list(d["variants"], f"{where}: variants")
+    variants = [parse_variant(v, f"{where}: variants[{i}]") for i, v in enumerate(raw_variants)]
+    labels = [v.label for v in variants]
+    if len(set(labels)) != len(labels):
+        raise fail(where, f"duplicate variant labels in {labels}")
+    for key in ("baseline", "treatment"):
+        if d[key] not in labels:
+            raise fail(where, f"{key} {d[key]!r} is not a variant label; labels: {', '.join(labels)}")
+    comparisons = []
+    for i, c in enumerate(d.get("comparisons") or [[d["baseline"], d["treatment"]]]):
+        if not isinstance(c, list) or len(c) != 2 or any(x not in labels for x in c):
+            raise fail(where, f"comparisons[{i}] must be [baseline label, treatment label] from {labels}, got {c!r}")
+        comparisons.append((c[0], c[1]))
+    metric = read_str(d["metric"], f"{where}: metric")
+    raw_metrics = read_list(d.get("metrics", [metric]), where)
+    metrics = [read_str(m, f"{where}: metrics[{i}]") for i, m in enumerate(raw_metrics)]
+    if metric not in metrics:
+        raise fail(where, f"metric {metric!r} must be one of metrics {metrics}")
+    panels = []
+    for i, p in enumerate(read_list(d.get("panels", []), f"{where}: panels", nonempty=False)):
+        pw = f"{where}: panels[{i}]"
+        p = check_keys(p, pw, _PANEL_KEYS, _PANEL_KEYS)
+        if p["env"] not in envs:
+            raise fail(pw, f"env {p['env']!r} is not one of envs: {', '.join(envs)}")
+        for lab in read_list(p["variants"], f"{pw}.variants"):
+            if lab not in labels:
+                raise fail(pw, f"variant {lab!r} is not a variant label; labels: {', '.join(labels)}")
+        panels.append({"title": read_str(p["title"], f"{pw}.title"), "env": p["env"], "variants": list(p["variants"])})
+    if panels:
+        unused = [e for e in envs if e not in {p["env"] for p in panels}]
+        if unused:
+            raise fail(where, f"envs {unused} appear in no panel")
+    paper_values = parse_paper_values(d.get("paper_values"), f"{where}: paper_values", envs, labels)
+    if paper_values is not None and "paper_source" not in d:
+        raise fail(where, "paper_values need a paper_source saying where in the paper they are printed")
+    notes = [str(n) for n in read_list(d.get("notes", []), f"{where}: notes", nonempty=False)]
+    algos = {v.algo for v in variants}
+    hps = parse_hp_groups(d.get("hyperparameters", []), f"{where}: hyperparameters", algos, set(envs))
+
+    reuses = d.get("reuses")
+    reused = None
+    if reuses is not None:
+        reuses = read_str(reuses, f"{where}: reuses")
+        if "profiles" in d or "hyperparameters" in d:
+            raise fail(where, f"an artifact that reuses {reuses!r} has no own profiles or hyperparameters")
+        if reuses in _stack or reuses == name:
+            raise fail(where, f"reuse cycle: {' -> '.join((*_stack, name, reuses))}")
+        folder = Path(directory) if directory is not None else path.parent
+        reused = load_file(folder / f"{reuses}.yaml", folder, (*_stack, name))
+        for v in variants:
+            if v not in reused.variants:
+                raise fail(where, f"variant {v.label!r} differs from every variant of {reuses}: {reused.variants}")
+        for e in envs:
+            if e not in reused.envs:
+                raise fail(where, f"env {e!r} is not one of {reuses}'s envs {reused.envs}")
+        profiles: dict[str, Profile] = {}
+    else:
+        raw_profiles = d.get("profiles")
+        if not isinstance(raw_profiles, dict):
+            raise fail(where, f"profiles must be a mapping with profiles {', '.join(REQUIRED_PROFILES)}")
+        check_keys(raw_profiles, f"{where}: profiles", PROFILES, REQUIRED_PROFILES)
+        profiles = {p: parse_profile(p, raw_profiles[p], f"{where}: profiles.{p}", algos, set(envs))
+                    for p in PROFILES if p in raw_profiles}
+
+    return Artifact(
+        name=name, kind=kind, title=read_str(d["title"], f"{where}: title"), claims=claims, variants=variants,
+        baseline=d["baseline"], treatment=d["treatment"], envs=envs, metric=metric, paper_values=paper_values,
+        reuses=reuses, paper_source=str(d.get("paper_source", "")), metrics=metrics, comparisons=comparisons,
+        panels=panels, hyperparameters=hps,
+        profiles=profiles, notes=notes, path=path, reused=reused,
+    )
