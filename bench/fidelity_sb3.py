@@ -1,0 +1,219 @@
+"""Does our SAC learn as well as a standard implementation? Ours against Stable-Baselines3, same protocol.
+
+    python bench/fidelity_sb3.py                      # HalfCheetah-v5 and Hopper-v5, 5 seeds, 50k steps
+    python bench/fidelity_sb3.py --jobs 2             # two runs at a time (one thread each)
+    python bench/fidelity_sb3.py --report-only        # rebuild the report from the saved curves
+
+Both sides: MLP 2 x 256, batch 256, gamma 0.99, tau 0.005, initial temperature 0.1 (SB3's default
+starts at 1.0), target entropy -|A|, replay 1e6, `--start-steps` uniform-random steps with no
+updates during them (SB3's learning_starts does both), then one update per step; evaluation every
+`--eval-every` steps with 10 deterministic episodes on the same seeded evaluation environments
+(d2rl.train.eval_seed), scored by the same `d2rl.train.evaluate`. One difference SB3 cannot drop:
+it uses one learning rate for actor, critic and temperature (3e-4), where ours uses 1e-4 for the
+temperature (the paper's table); the report lists SB3's defaults beside the settings used.
+
+Each finished run is saved as its own CSV under `<out>/curves/` before the next starts, so a run cut
+off resumes by skipping what is there. The report (`<out>/README.md`, `<out>/curves.png`) gives the
+final return per implementation (mean ± SD over seeds) and rliable's probability of improvement
+P(ours > SB3) with its 95% bootstrap interval, per environment and over both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+OURS, SB3 = "d2rl", "sb3"
+SB3_DEFAULTS = ("learning_rate 3e-4 (one for actor, critic and temperature), ent_coef 'auto' (initial 1.0), "
+                "learning_starts 100, batch 256, tau 0.005, gamma 0.99, buffer 1e6, net_arch [256, 256]")
+
+
+def _settings(a: argparse.Namespace) -> dict:
+    return {"steps": a.steps, "start_steps": a.start_steps, "eval_every": a.eval_every, "eval_episodes": 10,
+            "width": 256, "batch_size": 256}
+
+
+def run_ours(env: str, seeds: list[int], s: dict) -> list[tuple]:
+    """Our SAC, all seeds packed in one process: rows (impl, env, seed, step, return)."""
+    import torch
+
+    torch.set_num_threads(1)
+    from d2rl.config import RunConfig
+    from d2rl.tracking import MemorySink
+    from d2rl.train import train
+
+    cfg = RunConfig(algo="sac", env=f"gym:{env}", seeds=tuple(seeds), steps=s["steps"], eval_every=s["eval_every"],
+                    eval_episodes=s["eval_episodes"], policy_width=s["width"], q_width=s["width"]).replace(
+        hp={"start_steps": s["start_steps"], "update_during_start": False, "batch_size": s["batch_size"]})
+    sink = MemorySink()
+    train(cfg, sink, progress=False)
+    return [(OURS, env, seed, step, value) for k, seed in enumerate(seeds) for step, value in sink.curve(k)]
+
+
+class _SB3Policy:
+    """Our evaluation's agent interface over an SB3 model: deterministic actions for [K=1, P, obs] batches."""
+
+    def __init__(self, model) -> None:
+        self.model = model
+
+    def act(self, obs, explore: bool):
+        import torch
+
+        x = obs.numpy()
+        a, _ = self.model.predict(x.reshape(-1, x.shape[-1]), deterministic=not explore)
+        return torch.as_tensor(a, dtype=torch.float32).reshape(*x.shape[:-1], -1)
+
+
+def run_sb3(env: str, seed: int, s: dict) -> list[tuple]:
+    """SB3's SAC for one seed, evaluated by our `evaluate` on our seeded evaluation envs."""
+    import torch
+
+    torch.set_num_threads(1)
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from d2rl import envs
+    from d2rl.train import eval_seed, evaluate
+
+    rows: list[tuple] = []
+    eval_envs = [[envs.make(f"gym:{env}", seed=eval_seed(seed, e)) for e in range(s["eval_episodes"])]]
+
+    class Eval(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps % s["eval_every"] == 0:
+                mean, _ = evaluate(_SB3Policy(self.model), eval_envs, s["eval_episodes"], torch.device("cpu"))
+                rows.append((SB3, env, seed, int(self.num_timesteps), float(mean[0])))
+            return True
+
+    train_env = envs.make(f"gym:{env}", seed=seed)
+    model = SAC("MlpPolicy", train_env, learning_rate=3e-4, buffer_size=1_000_000, learning_starts=s["start_steps"],
+                batch_size=s["batch_size"], tau=0.005, gamma=0.99, train_freq=1, gradient_steps=1,
+                ent_coef="auto_0.1", target_entropy="auto", policy_kwargs={"net_arch": [s["width"], s["width"]]},
+                seed=seed, device="cpu", verbose=0)
+    model.learn(total_timesteps=s["steps"], callback=Eval())
+    for row in eval_envs[0]:
+        row.close()
+    train_env.close()
+    return rows
+
+
+def _job(kind: str, env: str, seeds: list[int], s: dict, path: str) -> str:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    t0 = time.time()
+    rows = run_ours(env, seeds, s) if kind == OURS else run_sb3(env, seeds[0], s)
+    import pandas as pd
+
+    df = pd.DataFrame(rows, columns=["impl", "env", "seed", "step", "return"])
+    tmp = Path(path).with_suffix(".tmp")
+    df.to_csv(tmp, index=False)
+    tmp.replace(path)  # a finished run only: a killed one leaves nothing half-written
+    return f"{Path(path).name}: {time.time() - t0:.0f} s"
+
+
+def report(out: Path, a: argparse.Namespace) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+    from rliable import library as rly
+    from rliable import metrics
+
+    df = pd.concat([pd.read_csv(p) for p in sorted((out / "curves").glob("*.csv"))], ignore_index=True)
+    final = df[df["step"] == df.groupby("env")["step"].transform("max")]
+    envs_ = sorted(final["env"].unique())
+    lines = [f"# Our SAC against Stable-Baselines3 {_sb3_version()}", "",
+             f"Budget: {a.steps:,} environment steps per run, seeds {a.seeds}, MLP 2 x 256, "
+             f"{a.start_steps:,} uniform-random steps without updates, then one update per step; 10 deterministic "
+             f"evaluation episodes every {a.eval_every:,} steps on the same seeded environments. "
+             "Command: `python bench/fidelity_sb3.py` (see its docstring for every setting).", "",
+             f"SB3 configured as ours: learning_rate 3e-4, ent_coef auto_0.1, learning_starts {a.start_steps}, "
+             f"batch 256, tau 0.005, gamma 0.99. SB3's own defaults: {SB3_DEFAULTS}.", "",
+             "| env | d2rl (mean ± SD) | SB3 (mean ± SD) | seeds | P(d2rl > SB3) [95% CI] |", "|---|---|---|---|---|"]
+    for env in envs_ + ["both"]:
+        sel = final if env == "both" else final[final["env"] == env]
+        cols = envs_ if env == "both" else [env]
+        x = {impl: np.stack([sel[(sel["impl"] == impl) & (sel["env"] == e)].sort_values("seed")["return"].to_numpy()
+                             for e in cols], axis=1) for impl in (OURS, SB3)}  # [seeds, envs]
+        p, ci = rly.get_interval_estimates({"p": (x[OURS], x[SB3])}, metrics.probability_of_improvement, reps=2000)
+        lo, hi = (float(v) for v in ci["p"][:, 0])
+        means = ("— | —" if env == "both"
+                 else " | ".join(f"{x[i].mean():.0f} ± {x[i].std(ddof=1):.0f}" for i in (OURS, SB3)))
+        lines.append(f"| {env} | {means} | {x[OURS].shape[0]} | {float(np.squeeze(p['p'])):.2f} [{lo:.2f}, {hi:.2f}] |")
+    verdict = ("not worse: the interval contains or lies above 0.5" if hi >= 0.5
+               else "WORSE: the interval lies below 0.5")
+    lines += ["", f"Verdict over both environments: ours is {verdict}.", ""]
+    fig, axes = plt.subplots(1, len(envs_), figsize=(5 * len(envs_), 3.6), squeeze=False)
+    for ax, env in zip(axes[0], envs_):
+        for impl, color in ((OURS, "C3"), (SB3, "C0")):
+            c = df[(df["env"] == env) & (df["impl"] == impl)].groupby("step")["return"]
+            m, sd = c.mean(), c.std(ddof=1).fillna(0.0)
+            ax.plot(m.index, m.values, color=color, label="d2rl SAC" if impl == OURS else "SB3 SAC")
+            ax.fill_between(m.index, m - sd, m + sd, color=color, alpha=0.2)
+        ax.set_title(env)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("evaluation return")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "curves.png", dpi=120)
+    plt.close(fig)
+    lines += ["![curves (mean ± SD over seeds)](curves.png)", "", "Curves: `curves/*.csv` (one file per run)."]
+    path = out / "README.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _sb3_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("stable-baselines3")
+    except PackageNotFoundError:
+        return "(not installed)"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--envs", default="HalfCheetah-v5,Hopper-v5")
+    p.add_argument("--seeds", default="0-4")
+    p.add_argument("--steps", type=int, default=50_000)
+    p.add_argument("--start-steps", type=int, default=10_000)
+    p.add_argument("--eval-every", type=int, default=5_000)
+    p.add_argument("--jobs", type=int, default=1, help="runs at a time, one thread each (default 1)")
+    p.add_argument("--out", default=str(ROOT / "results" / "evidence" / "fidelity-sb3"))
+    p.add_argument("--report-only", action="store_true")
+    a = p.parse_args(argv)
+    from d2rl.config import ConfigError, parse_seeds
+
+    try:
+        seeds = list(parse_seeds(a.seeds))
+    except ConfigError as e:
+        p.error(str(e))
+    if a.steps < a.eval_every or a.jobs < 1:
+        p.error(f"need --steps >= --eval-every and --jobs >= 1, got {a.steps}, {a.eval_every}, {a.jobs}")
+    out = Path(a.out)
+    (out / "curves").mkdir(parents=True, exist_ok=True)
+    if not a.report_only:
+        s = _settings(a)
+        jobs = []
+        for env in a.envs.split(","):
+            jobs.append((OURS, env, seeds, out / "curves" / f"{OURS}-{env}.csv"))
+            jobs += [(SB3, env, [seed], out / "curves" / f"{SB3}-{env}-s{seed}.csv") for seed in seeds]
+        todo = [j for j in jobs if not j[3].exists()]
+        print(f"{len(jobs) - len(todo)} of {len(jobs)} runs already saved; running {len(todo)}", flush=True)
+        with ProcessPoolExecutor(max_workers=a.jobs) as pool:
+            for msg in pool.map(_job, *zip(*[(k, e, sd, s, str(path)) for k, e, sd, path in todo])) if todo else []:
+                print(msg, flush=True)
+    print(f"wrote {report(out, a)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
