@@ -75,6 +75,16 @@ def test_all_off_is_the_plain_dmc_task():
     np.testing.assert_array_equal(obs, np.array(ref))
 
 
+@pytest.mark.parametrize("task,default,dim", [(CART, 1.0, 1), (WALKER, 0.225, 6)])
+def test_rebuilt_model_at_the_xml_default_is_the_plain_task(task, default, dim):
+    """The per-episode rebuild (with its tiny render-only textures) leaves the physics of the suite's model."""
+    acts = _actions(150, dim)
+    plain = envs.make(f"dmc:{task}", 0)
+    ref = [plain.reset(seed=0)[0]] + [plain.step(a)[0] for a in acts]
+    obs, _, _ = _rollout(RWRLEnv(task, 0, Challenge(), perturb_range=(default, default)), acts)
+    np.testing.assert_array_equal(obs, np.array(ref))
+
+
 # ---- delays ----------------------------------------------------------------------------------------
 @pytest.mark.parametrize("d", [1, 3, 6])
 def test_observation_delay_returns_the_one_from_d_steps_earlier(d):

@@ -195,9 +195,26 @@ def describe(env_id: str) -> dict[str, str | int]:
             "env_rwrl_challenge": ", ".join(f"{k}={v}" for k, v in dataclasses.asdict(LEVELS[level]).items())}
 
 
+TEXTURE_SIZE = "2"
+"""Width and height of the models' generated textures: states only, nothing renders them, and the suite's
+800x800 skybox makes a recompile 55 ms instead of 1 ms (a rebuild per episode)."""
+
+
 @cache
 def _model(domain: str) -> tuple[bytes, dict]:
-    return DOMAINS[domain].model()
+    """The domain's model and assets, with tiny generated textures (textures do not touch the physics)."""
+    xml, assets = DOMAINS[domain].model()
+    small = {}
+    for name, content in assets.items():
+        if name.endswith(".xml") and b"<texture" in content:
+            root = ET.fromstring(content)
+            for tex in root.iter("texture"):
+                if tex.get("builtin") and tex.get("builtin") != "none":
+                    tex.set("width", TEXTURE_SIZE)
+                    tex.set("height", TEXTURE_SIZE)
+            content = ET.tostring(root)
+        small[name] = content
+    return xml, small
 
 
 # ---- the effects ---------------------------------------------------------------------------------
@@ -216,6 +233,18 @@ class Delay:
             return x
         self._buf.append(x)
         return self._buf[0]
+
+
+def _hold(left: np.ndarray, hit: np.ndarray, steps: int, active: bool) -> bool:
+    """Start a `steps`-long hold on the free components that drew a hit; True while any is held.
+
+    `left` counts each component's remaining held steps (the current one included) and is updated in place.
+    `active` (some component already held) saves the array work on the many steps where nothing happens.
+    """
+    if hit.any():
+        left[hit & (left == 0)] = steps
+        return True
+    return active and bool(left.any())
 
 
 class RWRLEnv(DMCEnv):
@@ -248,27 +277,28 @@ class RWRLEnv(DMCEnv):
             Delay(c.reward_delay)
         self._drop_left = np.zeros(self._n, dtype=np.int64)
         self._stuck_left = np.zeros(self._n, dtype=np.int64)
+        self._dropping = self._sticking = False  # some component dropped / stuck now
         self._last: np.ndarray | None = None  # the stuck stage's previous output
         self._held: np.ndarray | None = None
         self._hold_left = 0
 
     # ---- the pipelines -------------------------------------------------------------------------
     def _observation(self, x: np.ndarray) -> np.ndarray:
-        c, rng = self.challenge, self._rng
-        x = x.astype(np.float64)
-        if c.obs_noise:
-            x += c.obs_noise * rng.standard_normal(self._n)
+        c, rng, n = self.challenge, self._rng, self._n
+        x = x + c.obs_noise * rng.standard_normal(n) if c.obs_noise else x.astype(np.float64)
         if c.drop_prob:
-            self._drop_left[(self._drop_left == 0) & (rng.random(self._n) < c.drop_prob)] = c.drop_steps
-            dropped = self._drop_left > 0
-            x[dropped] = 0.0
-            self._drop_left[dropped] -= 1
+            self._dropping = _hold(self._drop_left, rng.random(n) < c.drop_prob, c.drop_steps, self._dropping)
+            if self._dropping:
+                dropped = self._drop_left > 0
+                x[dropped] = 0.0
+                self._drop_left[dropped] -= 1
         if c.stuck_prob:
-            self._stuck_left[(self._stuck_left == 0) & (rng.random(self._n) < c.stuck_prob)] = c.stuck_steps
-            stuck = self._stuck_left > 0
-            if self._last is not None:
-                x[stuck] = self._last[stuck]
-            self._stuck_left[stuck] -= 1
+            self._sticking = _hold(self._stuck_left, rng.random(n) < c.stuck_prob, c.stuck_steps, self._sticking)
+            if self._sticking:
+                stuck = self._stuck_left > 0
+                if self._last is not None:
+                    x[stuck] = self._last[stuck]
+                self._stuck_left[stuck] -= 1
             self._last = x
         x = self._obs_delay(x)
         if c.dummy_dims:
@@ -277,13 +307,13 @@ class RWRLEnv(DMCEnv):
 
     def _action(self, action) -> np.ndarray:
         c = self.challenge
-        a = self._act_delay(np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0))
+        a = self._act_delay(np.asarray(action, dtype=np.float64).clip(-1.0, 1.0))
         if c.action_noise:
-            a = np.clip(a + c.action_noise * self._rng.standard_normal(a.shape), -1.0, 1.0)
+            a = (a + c.action_noise * self._rng.standard_normal(a.shape)).clip(-1.0, 1.0)
         if self._hold_left > 0:
             self._hold_left -= 1
             return self._held
-        if c.repeat_prob and self._rng.random() < c.repeat_prob:
+        if c.repeat_steps > 1 and self._rng.random() < c.repeat_prob:  # 1 step: nothing to hold, no draw
             self._held, self._hold_left = a, c.repeat_steps - 1
         return a
 
