@@ -188,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-every", type=int, default=5_000)
     p.add_argument("--jobs", type=int, default=1, help="runs at a time, one thread each (default 1)")
     p.add_argument("--out", default=str(ROOT / "results" / "evidence" / "fidelity-sb3"))
+    p.add_argument("--impl", choices=("both", OURS, SB3), default="both", help="which side to run (default both)")
     p.add_argument("--report-only", action="store_true")
     a = p.parse_args(argv)
     from d2rl.config import ConfigError, parse_seeds
@@ -200,17 +201,22 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"need --steps >= --eval-every and --jobs >= 1, got {a.steps}, {a.eval_every}, {a.jobs}")
     out = Path(a.out)
     (out / "curves").mkdir(parents=True, exist_ok=True)
+    jobs = []
+    for env in a.envs.split(","):
+        jobs.append((OURS, env, seeds, out / "curves" / f"{OURS}-{env}.csv"))
+        jobs += [(SB3, env, [seed], out / "curves" / f"{SB3}-{env}-s{seed}.csv") for seed in seeds]
     if not a.report_only:
-        s = _settings(a)
-        jobs = []
-        for env in a.envs.split(","):
-            jobs.append((OURS, env, seeds, out / "curves" / f"{OURS}-{env}.csv"))
-            jobs += [(SB3, env, [seed], out / "curves" / f"{SB3}-{env}-s{seed}.csv") for seed in seeds]
-        todo = [j for j in jobs if not j[3].exists()]
-        print(f"{len(jobs) - len(todo)} of {len(jobs)} runs already saved; running {len(todo)}", flush=True)
-        with ProcessPoolExecutor(max_workers=a.jobs) as pool:
-            for msg in pool.map(_job, *zip(*[(k, e, sd, s, str(path)) for k, e, sd, path in todo])) if todo else []:
-                print(msg, flush=True)
+        todo = [j for j in jobs if not j[3].exists() and a.impl in ("both", j[0])]
+        print(f"{sum(j[3].exists() for j in jobs)} of {len(jobs)} runs already saved; running {len(todo)}", flush=True)
+        if todo:
+            s = _settings(a)
+            with ProcessPoolExecutor(max_workers=a.jobs) as pool:
+                for msg in pool.map(_job, *zip(*[(k, e, sd, s, str(path)) for k, e, sd, path in todo])):
+                    print(msg, flush=True)
+    missing = [j[3].name for j in jobs if not j[3].exists()]
+    if missing:
+        print(f"report not written: {len(missing)} runs still to do ({', '.join(missing)})")
+        return 1
     print(f"wrote {report(out, a)}")
     return 0
 
