@@ -78,6 +78,18 @@ def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | N
     """Write ``<out_dir>/<artifact.name>.png`` and ``.pdf``; returns the paths.
 
     ``source`` (the store or table read) and ``unbuilt`` (``select.unbuilt``) say why a panel or curve is empty."""
+    fig = draw_figure(sel, artifact, metric, source, unbuilt)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [out_dir / f"{artifact.name}.png", out_dir / f"{artifact.name}.pdf"]
+    for p in paths:
+        fig.savefig(p, dpi=130)
+    plt.close(fig)
+    return paths
+
+
+def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, source: str | None = None,
+                unbuilt: dict[tuple[str, str], list[str]] | None = None) -> Any:
+    """The figure of ``plot_figure``, not saved (the caller closes it)."""
     metric = metric or artifact.metric
     data = curves(sel, metric)
     panels = figure_panels(artifact)
@@ -129,9 +141,4 @@ def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | N
         cap_h = 0.22 * (len(caption_lines) + 1)
         fig.set_size_inches(4.6 * ncols, fig_h + cap_h)
     fig.suptitle("\n".join(caption_lines), fontsize=9)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = [out_dir / f"{artifact.name}.png", out_dir / f"{artifact.name}.pdf"]
-    for p in paths:
-        fig.savefig(p, dpi=130)
-    plt.close(fig)
-    return paths
+    return fig

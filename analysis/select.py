@@ -6,6 +6,7 @@ Runs are matched to an artifact by ``config_hash`` (``Artifact.member_hashes``),
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,25 +90,37 @@ def failures(df: pd.DataFrame, artifact: Any, profile: str) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
-def unbuilt(artifact: Any, profile: str) -> dict[tuple[str, str], list[str]]:
-    """Why a grid point (env, variant label) cannot run yet (an algorithm or environment family not built):
-    the artifact's missing pieces per trial, so that an empty panel or cell can say why it is empty.
+_MISSING_LINE = re.compile(r"^(?P<msg>.*) \[(?P<labels>[^\[\]]*)\]$")
 
-    Reads the experiment module's per-trial check; an artifact without trials (or a library without the
-    check) gives {} and empty cells then name the store instead."""
+
+def unbuilt(artifact: Any, profile: str) -> dict[tuple[str, str], list[str]]:
+    """Why a grid point (env, variant label) cannot run yet (an algorithm or environment family not built),
+    so that an empty panel or cell can say why it is empty.
+
+    Uses ``artifact.problems(profile)`` where the declarations offer it, else parses the public
+    ``artifact.missing(profile)`` lines (``<reason> [<label> @ <env>; ...; and N more]``); a shortened list
+    is completed by the quoted name in the reason (``algorithm 'hiro'``, ``environment family 'fetch'``)."""
+    problems = getattr(artifact, "problems", None)
+    if callable(problems):
+        return {tuple(k): list(v) for k, v in problems(profile).items()}
     try:
-        from d2rl.config import validate
-        from d2rl.experiments import _problems
-    except ImportError:
+        lines = artifact.missing(profile)
+    except Exception:  # noqa: BLE001 - a declaration that cannot list its pieces has none to name
         return {}
     out: dict[tuple[str, str], list[str]] = {}
-    try:
-        for t in artifact.trials(profile):
-            msgs = _problems(t, validate)
-            if msgs:
-                out[(t.env, t.variant.label)] = msgs
-    except Exception:  # noqa: BLE001 - a declaration that cannot list its trials has no pieces to name
-        return {}
+    for line in lines:
+        m = _MISSING_LINE.match(str(line))
+        if not m:
+            continue
+        msg, labels = m["msg"], m["labels"].split("; ")
+        named = {tuple(lab.split(" @ ", 1)[::-1]) for lab in labels if " @ " in lab}
+        if labels and labels[-1].startswith("and ") and labels[-1].endswith(" more"):
+            for v in artifact.variants:
+                for e in artifact.envs:
+                    if f"'{v.algo}'" in msg or f"'{e.split(':', 1)[0]}'" in msg:
+                        named.add((e, v.label))
+        for key in named:
+            out.setdefault(key, []).append(msg)
     return out
 
 

@@ -62,7 +62,7 @@ def seeds_to_decide(iv: Interval | None, null: float, n: int) -> int | None:
     if math.isclose(gap, 0.0, abs_tol=1e-12):
         return None
     half = (iv.point - iv.lo) if gap > 0 else (iv.hi - iv.point)
-    return max(MIN_SEEDS, n, math.ceil(n * (max(half, 0.0) / abs(gap)) ** 2))
+    return max(MIN_SEEDS, n, math.ceil(n * (max(half, 0.0) / abs(gap)) ** 2 - 1e-9))
 
 
 def interval_verdict(iv: Interval | None, null: float, n_min: int) -> str:
