@@ -174,7 +174,8 @@ def load_checkpoint(path: Path) -> dict:
 def save_checkpoint(m: Members, p: Progress, run_ids: list[str], path: Path) -> None:
     _atomic_save({"step": p.step, "config_hash": identity.trial_hash(m.cfg), "agent": m.agent.state_dict(),
                   "replay": m.replay.state_dict(), "run_ids": list(run_ids), "resets": p.resets,
-                  "action_rngs": [r.bit_generator.state for r in m.action_rngs]}, path)
+                  "action_rngs": [r.bit_generator.state for r in m.action_rngs],
+                  "srank_rngs": [r.bit_generator.state for r in m.srank_rngs]}, path)
 
 
 def restore(m: Members, path: Path) -> tuple[int, list[str], int]:
@@ -184,8 +185,9 @@ def restore(m: Members, path: Path) -> tuple[int, list[str], int]:
         raise RuntimeError(f"checkpoint {path} belongs to another config; remove it or use another ckpt_dir")
     m.agent.load_state_dict(state["agent"])
     m.replay.load_state_dict(state["replay"])
-    for rng, st in zip(m.action_rngs, state["action_rngs"]):
-        rng.bit_generator.state = st
+    for rngs, key in ((m.action_rngs, "action_rngs"), (m.srank_rngs, "srank_rngs")):
+        for rng, st in zip(rngs, state[key]):
+            rng.bit_generator.state = st
     return int(state["step"]), state["run_ids"], int(state["resets"]) + 1
 
 
@@ -277,7 +279,7 @@ def start(m: Members, step: int, resets: int) -> Progress:
 
 def choose_actions(m: Members, p: Progress) -> np.ndarray:
     """Uniform random actions during the start steps (each member's own stream), else the exploring policy."""
-    if p.step < m.hp.start_steps:
+    if p.step < agents.start_env_steps(m.hp, m.repeat):
         act_dim = m.train_envs[0].action_space.shape[0]
         return np.stack([rng.uniform(-1.0, 1.0, act_dim) for rng in m.action_rngs]).astype(np.float32)
     act = m.agent.act(torch.as_tensor(p.obs, device=m.device), explore=True).cpu().numpy()
@@ -285,27 +287,26 @@ def choose_actions(m: Members, p: Progress) -> np.ndarray:
 
 
 def step_envs(m: Members, p: Progress, act: np.ndarray, sink: Sink) -> dict[str, np.ndarray]:
-    """Step every member's env once; log and restart finished episodes; advance `p.step` by the repeat.
+    """Step every member's env once; log finished episodes at the step reached and restart them; advance `p.step`.
 
     Returns the transition to store (its `next_obs` is the episode's last observation, not the restart's).
     """
-    K = m.K
+    K, step = m.K, p.step + m.repeat  # the environment step this decision reaches
     next_obs, reached = np.empty_like(p.obs), np.empty_like(p.obs)
     rew, term = np.zeros(K, np.float32), np.zeros(K, np.float32)
     for k, env in enumerate(m.train_envs):
         o, r, te, tr, _ = env.step(act[k])
         rew[k], term[k], reached[k] = r, float(te), o
         p.ep_ret[k] += r
-        p.ep_len[k] += 1
+        p.ep_len[k] += m.repeat  # environment steps, as the budget counts them
         if te or tr:
             if k not in p.failed:
-                sink.log(k, {"train/episode_return": p.ep_ret[k], "train/episode_length": p.ep_len[k]}, p.step + 1)
+                sink.log(k, {"train/episode_return": p.ep_ret[k], "train/episode_length": p.ep_len[k]}, step)
             p.ep_ret[k], p.ep_len[k] = 0.0, 0
             o, _ = env.reset()
         next_obs[k] = o
     transition = {"obs": p.obs, "act": act, "rew": rew, "next_obs": reached, "term": term, "first": p.first}
-    p.obs, p.first = next_obs, p.ep_len == 0
-    p.step += m.repeat
+    p.obs, p.first, p.step = next_obs, p.ep_len == 0, step
     return transition
 
 
@@ -320,7 +321,8 @@ def update(m: Members, p: Progress) -> None:
     """`updates_per_step` gradient updates once the replay holds a batch (and, for an algorithm that waits,
     after the start steps); the last update's metrics are summed for the next train log."""
     hp = m.hp
-    if m.replay.size < hp.batch_size or not (getattr(hp, "update_during_start", True) or p.step > hp.start_steps):
+    start = agents.start_env_steps(hp, m.repeat)
+    if m.replay.size < hp.batch_size or not (getattr(hp, "update_during_start", True) or p.step > start):
         return
     for _ in range(hp.updates_per_step):
         out = m.agent.update(m.replay.sample(hp.batch_size))

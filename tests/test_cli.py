@@ -23,6 +23,9 @@ BAD = [
     (["--obs", "rgb"], "unknown obs 'rgb'"),
     (["--hp", "learning_rate=3"], "unknown hyperparameter(s) ['learning_rate']"),
     (["--precision", "fp16"], "unknown precision 'fp16'; valid choices: fp32, bf16"),
+    (["--updates-per-step", "0"], "hyperparameter updates_per_step must be >= 1, got 0"),
+    (["--batch-size", "0"], "hyperparameter batch_size must be >= 1, got 0"),
+    (["--render-quality", "ultra"], "unknown render_quality 'ultra'; valid choices: fast, paper"),
     (["--tracking-uri", "ftp://x"], "unsupported tracking URI"),
     (["--tracking-uri", "http://127.0.0.1:9"], "unreachable"),
 ]

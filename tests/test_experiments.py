@@ -168,7 +168,7 @@ def test_evidence_is_an_optional_profile(tmp_path, arts):
     """No file declares `evidence` yet and all load; one that declares it gets its trials; `paper` stays required."""
     assert "evidence" in E.PROFILES and "evidence" not in E.REQUIRED_PROFILES
     assert all("evidence" not in a.profiles for a in arts.values())
-    with pytest.raises(ConfigError, match="unknown profile 'evidence' for figure2; valid profiles: paper, quick, smoke"):
+    with pytest.raises(ConfigError, match="unknown profile 'evidence' for figure2; valid profiles: paper, quick"):
         arts["figure2"].trials("evidence")
 
     def add_evidence(r):

@@ -108,6 +108,69 @@ def test_resume_continues_the_same_runs_without_gaps(tmp_path, tmp_uri):
     assert len(runs) == 2
 
 
+def test_resume_restores_the_srank_sampling_stream(tmp_path, monkeypatch):
+    """After a crash and resume, the srank batch at 600 is drawn from the same stream state as without the crash."""
+    import d2rl.train as T
+
+    draws: list[list] = []
+    orig = T.srank_batch
+
+    def recording(agent, replay, n, rngs):
+        draws.append([r.bit_generator.state["state"]["state"] for r in rngs])
+        return orig(agent, replay, n, rngs)
+
+    monkeypatch.setattr(T, "srank_batch", recording)
+    cfg = TINY.replace(steps=800)
+    train(cfg, MemorySink(), ckpt_dir=tmp_path / "whole", progress=False)
+    whole, draws[:] = list(draws), []
+
+    class CrashingSink(MemorySink):
+        def log(self, member, metrics, step):
+            if step > 500:
+                raise RuntimeError("simulated crash")
+            super().log(member, metrics, step)
+
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train(cfg, CrashingSink(), ckpt_dir=tmp_path / "ck", progress=False)
+    assert load_checkpoint(tmp_path / "ck" / "checkpoint.pt")["step"] == 400 and len(draws) == 2
+    draws[:] = []
+    train(cfg, MemorySink(), ckpt_dir=tmp_path / "ck", progress=False)
+    assert len(whole) == 4 and len(draws) == 2  # evaluations at 200, 400, 600, 800; resumed: 600, 800
+    assert draws[0] == whole[2]
+
+
+def test_episode_metrics_count_environment_steps(tmp_path):
+    """With action repeat 4, Pendulum's 200-step episodes end at steps 200 and 400 and last 200 environment steps."""
+    cfg = TINY.replace(seeds=(0,), steps=400, eval_every=200, action_repeat=4)
+    sink = MemorySink()
+    train(cfg, sink, ckpt_dir=tmp_path, progress=False)
+    assert [s for s, _ in sink.curve(0, "train/episode_return")] == [200, 400]
+    assert sink.curve(0, "train/episode_length") == [(200, 200.0), (400, 200.0)]
+
+
+@pytest.mark.parametrize("quality,shadows", [("fast", False), ("paper", True)])
+def test_render_quality_reaches_the_envs_and_the_params(quality, shadows):
+    """The run's render_quality builds its training and evaluation envs and is recorded in the run params."""
+    from d2rl.train import build, run_params
+
+    cfg = RunConfig(algo="curl", obs="pixels", env="dmc:cartpole-swingup", policy_width=16, q_width=16, seeds=(0,),
+                    steps=200, eval_every=200, eval_episodes=1, render_quality=quality,
+                    hp=(("batch_size", 8), ("conv_filters", 8)))
+    m = build(cfg)
+    for env in (m.train_envs[0], m.eval_envs[0][0]):
+        assert (env.unwrapped._physics.model.vis.quality.shadowsize > 0) == shadows
+    assert run_params(m)["env.env_render_quality"] == quality
+    assert run_params(m)["cfg.render_quality"] == quality
+
+
+def test_bad_render_quality_is_refused():
+    from d2rl.config import ConfigError
+    from d2rl.validate import validate
+
+    with pytest.raises(ConfigError, match="unknown render_quality 'ultra'; valid choices: fast, paper"):
+        validate(TINY.replace(render_quality="ultra"))
+
+
 def test_dmc_states_smoke(tmp_path):
     cfg = TINY.replace(env="dmc:cartpole-swingup", steps=400, seeds=(0,), eval_every=400)
     sink = MemorySink()
