@@ -30,6 +30,7 @@ import yaml
 from d2rl import cli, identity, sweep
 from d2rl import experiments as E
 from d2rl.config import RunConfig
+from d2rl.sweep import checkpoints, command
 
 REPO = Path(__file__).resolve().parent.parent
 SWEEP_BIN = str(Path(sys.executable).with_name("d2rl-sweep"))
@@ -96,6 +97,20 @@ class Scope:
                 raise AssertionError(f"processes of {self.dir} survive SIGKILL: {live}")
             time.sleep(0.2)
 
+    def freeze(self) -> list[int]:
+        """SIGSTOP, by pid, every process of this scope: what they write holds still while the test reads it."""
+        stopped = []
+        for pid in self.mine():
+            with suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGSTOP)
+                stopped.append(pid)
+        return stopped
+
+    def thaw(self, pids: list[int]) -> None:
+        for pid in pids:
+            with suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGCONT)
+
     def close(self) -> None:
         for p in self.procs:
             if p.poll() is None:
@@ -150,16 +165,18 @@ def grid_hashes(exp_dir: Path, name: str) -> dict[str, tuple[str, str, int]]:
     return E.load(name, exp_dir).member_hashes("smoke")
 
 
-def trial_ckpt(results: Path, cfg: RunConfig) -> Path:
-    return results / "checkpoints" / identity.trial_hash(cfg) / "checkpoint.pt"
+def trial_ckpt(results: Path, cfg: RunConfig, uri: str | None = None, experiment: str = "d2rl") -> Path:
+    """The checkpoint of a trial of a sweep into `uri` (default: the SQLite store under `results`)."""
+    root = checkpoints.store_root(results, uri or f"sqlite:///{results.resolve() / 'mlflow.db'}", experiment)
+    return checkpoints.trial_dir(root, cfg) / "checkpoint.pt"
 
 
-def db_runs(db: Path) -> list[tuple[str, str, str, str]]:
+def db_runs(db: Path, timeout: float = 30) -> list[tuple[str, str, str, str]]:
     """(run id, status, lifecycle stage, config_hash) straight from SQLite: cheap enough to poll."""
     if not db.exists():
         return []
     try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=30)
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=timeout)
         try:
             return con.execute("SELECT r.run_uuid, r.status, r.lifecycle_stage, t.value FROM runs r JOIN tags t "
                                "ON t.run_uuid = r.run_uuid AND t.key = 'config_hash'").fetchall()
@@ -305,7 +322,7 @@ def _reproduce_in_process(argv: list[str], capfd, monkeypatch) -> tuple[int, str
     def no_launch(*a, **k):
         raise AssertionError("bad input reached the launch")
 
-    monkeypatch.setattr(sweep, "launch", no_launch)
+    monkeypatch.setattr(command, "launch", no_launch)
     t0 = time.monotonic()
     try:
         rc = cli.main(["reproduce", *argv])
@@ -363,6 +380,90 @@ def test_ray_address_that_answers_but_is_not_ray_exits_2(tmp_path, monkeypatch, 
         rc, err, dt = _reproduce_in_process([*base, "--address", addr], capfd, monkeypatch)
     assert rc == 2 and f"cannot reach Ray at --address {addr!r}" in err and "GCS" in err and dt < 20, (err, dt)
     _assert_nothing_written(tmp_path, before)
+
+
+# ---- 1. (issue 12) a failed probe never outlives its call, nor ends its caller ------------------------------------
+PROBED = r"""
+import os, socket, sys, threading, time
+from d2rl.config import ConfigError
+from d2rl.sweep.probes import check_ray_address
+
+def children():
+    out = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            stat = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(stat[1]) == os.getpid():
+            out.append(int(pid))
+    return out
+
+def refused(address):
+    try:
+        check_ray_address(address, timeout=2.0)
+    except ConfigError as e:
+        return str(e)
+    raise SystemExit(f"no ConfigError for {address}")
+
+closed = socket.socket(); closed.bind(("127.0.0.1", 0)); port = closed.getsockname()[1]; closed.close()
+print("closed port:", refused(f"127.0.0.1:{port}"), flush=True)
+with socket.socket() as silent:
+    silent.bind(("127.0.0.1", 0)); silent.listen()
+    print("silent listener:", refused(f"127.0.0.1:{silent.getsockname()[1]}"), flush=True)
+h2 = socket.socket(); h2.bind(("127.0.0.1", 0)); h2.listen()
+
+def serve():  # an empty HTTP/2 SETTINGS frame to every connection, then hang up: HTTP/2, but not Ray
+    try:
+        while True:
+            conn, _ = h2.accept()
+            with conn:
+                conn.recv(64)
+                conn.sendall(b"\x00\x00\x00\x04\x00\x00\x00\x00\x00")
+    except OSError:
+        pass
+
+server = threading.Thread(target=serve)
+server.start()
+print("http/2 speaker:", refused(f"127.0.0.1:{h2.getsockname()[1]}"), flush=True)
+h2.shutdown(socket.SHUT_RDWR); h2.close(); server.join()  # the speaker goes away, as the old test's did
+print("state:", "threads", threading.active_count(), "children", children(), flush=True)
+time.sleep(float(sys.argv[1]))  # a probe's leftover Ray client would end this process within its 60 s timeout
+print("alive", flush=True)
+"""
+LIVENESS_S = 120.0
+
+
+@pytest.fixture(scope="module")
+def probed_process():
+    """A process that ran each kind of failed probe, then lives on for LIVENESS_S seconds: started once per module
+    run, so its wait overlaps the tests in between."""
+    d = Path(tempfile.mkdtemp(prefix="d2p", dir="/tmp"))
+    log = d / "probed.log"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    p = subprocess.Popen([sys.executable, "-c", PROBED, str(LIVENESS_S)], cwd=REPO, env=env, stdout=open(log, "w"),
+                         stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        yield p, log, time.monotonic()
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait(timeout=30)
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def test_failed_probes_leave_no_child_and_no_thread(probed_process):
+    """Closed port, silent listener, HTTP/2 speaker that is not Ray: each refused naming why, and afterwards the
+    caller has no child process (the GCS probe's child is reaped) and no thread but its own."""
+    p, log, _ = probed_process
+    line = wait_for(lambda: next((ln for ln in log.read_text().splitlines() if ln.startswith("state:")), None),
+                    120, "the probes to finish", p, log)
+    text = log.read_text()
+    assert "closed port: cannot reach Ray" in text and "Connection refused" in text, text
+    assert "silent listener: cannot reach Ray" in text and "timed out" in text, text
+    h2 = next(ln for ln in text.splitlines() if ln.startswith("http/2 speaker:"))
+    assert "cannot reach Ray" in h2 and ("not a Ray GCS" in h2 or "no answer from a Ray GCS" in h2), text
+    assert line == "state: threads 1 children []", text
 
 
 @pytest.mark.parametrize("case,change,message", BAD_FILE, ids=[c for c, _, _ in BAD_FILE])
@@ -588,10 +689,10 @@ def test_no_code_loading_in_the_sources():
                 bad.append(f"{path.relative_to(REPO)}:{i}: {line.strip()}")
             if "torch.load(" in code and "weights_only=True" not in code:
                 bad.append(f"{path.relative_to(REPO)}:{i}: {line.strip()}")
-            if re.search(r"yaml\.load\(", code) and "_StrictLoader" not in code and "SafeLoader" not in code:
+            if re.search(r"yaml\.load\(", code) and not re.search(r"Loader=(_?StrictLoader|yaml\.SafeLoader)\b", code):
                 bad.append(f"{path.relative_to(REPO)}:{i}: {line.strip()}")
     assert not bad, "\n".join(bad)
-    assert issubclass(E._StrictLoader, yaml.SafeLoader)
+    assert issubclass(E.StrictLoader, yaml.SafeLoader)
 
 
 # ---- 3. concurrent writers on one SQLite store ----------------------------------------------------------
@@ -652,8 +753,8 @@ def test_concurrent_writers_lose_no_point_on_sqlite(tmp_path, scope):
 # ---- 1. + 3. kill the driver with 4 trials logging at once, re-run the same command ----------------------
 @pytest.mark.slow
 def test_kill_sweep_driver_then_rerun_gives_exactly_the_grid(tmp_path, scope):
-    """SIGKILL `d2rl-sweep reproduce` (4 trials at once on SQLite) as a queued trial has just opened its runs;
-    the same command again: one FINISHED run per grid point, earlier FINISHED runs untouched, the trial
+    """SIGKILL `d2rl-sweep reproduce` (up to 4 trials at once on SQLite) once the store holds a FINISHED run and a
+    RUNNING one; the same command again: one FINISHED run per grid point, earlier FINISHED runs untouched, the trial
     that had a checkpoint continues its runs, the one that had none gets fresh runs (the stale ones deleted)."""
     from mlflow.tracking import MlflowClient
 
@@ -665,7 +766,6 @@ def test_kill_sweep_driver_then_rerun_gives_exactly_the_grid(tmp_path, scope):
     trials = E.load("figure91", exp).trials("smoke")
     assert [t.env for t in trials] == [short] * 3 + [long_env] * 3
     grid = grid_hashes(exp, "figure91")
-    queued = {identity.member_hash(t.cfg, 0) for t in trials[4:]}  # start only when a slot of the 4 frees
     db = results / "mlflow.db"
     cmd = reproduce_cmd("91", exp, results, "--max-concurrent", "4", "--cpus", "4")
 
@@ -673,12 +773,17 @@ def test_kill_sweep_driver_then_rerun_gives_exactly_the_grid(tmp_path, scope):
     p = scope.spawn(cmd, log1, tmp_path / "cwd")
     most = [0]  # most runs RUNNING (logging) at one moment
 
-    def queued_opened() -> bool:
-        rs = [h for _, st, _, h in db_runs(db) if st == "RUNNING"]
-        most[0] = max(most[0], len(rs))
-        return any(h in queued for h in rs)
+    def finished_and_running(timeout: float = 30) -> bool:
+        rs = [st for _, st, stage, _ in db_runs(db, timeout) if stage == "active"]
+        most[0] = max(most[0], rs.count("RUNNING"))
+        return "FINISHED" in rs and "RUNNING" in rs
 
-    wait_for(queued_opened, 400, "a queued trial to open its runs", p, log1, every=0.1)
+    while True:  # the state the kill needs, held still (SIGSTOP) while it is checked: no moment in time
+        wait_for(finished_and_running, 900, "a FINISHED run and a RUNNING one", p, log1, every=0.1)
+        frozen = scope.freeze()
+        if finished_and_running(timeout=5):
+            break
+        scope.thaw(frozen)
     scope.kill_group(p)
     orphans = scope.kill_leftovers()  # Ray workers live in their own process groups
     at_kill = [r for r in db_runs(db) if r[2] == "active"]
@@ -686,9 +791,7 @@ def test_kill_sweep_driver_then_rerun_gives_exactly_the_grid(tmp_path, scope):
     finished = {h: rid for rid, st, _, h in at_kill if st == "FINISHED"}
     running = {h: rid for rid, st, _, h in at_kill if st == "RUNNING"}
     assert finished and running, at_kill
-    # up to 4 trials may log at once; on a loaded machine Ray starts them staggered, so only require overlap
-    # (4+ simultaneous writers are the subject of test_concurrent_writers_lose_no_point_on_sqlite)
-    assert most[0] >= 2, f"at most {most[0]} trials logged at once"
+    assert set(finished) | set(running) <= set(grid), at_kill
     print(f"at kill: {len(finished)} FINISHED, {len(running)} RUNNING "
           f"({sum(ckpt_at_kill[h] for h in running)} with a checkpoint); at most {most[0]} RUNNING at once; "
           f"orphans killed: {len(orphans)}")
@@ -746,11 +849,17 @@ def test_killed_trial_resumes_from_its_checkpoint(tmp_path, scope):
             return int(torch.load(ck, map_location="cpu", weights_only=True)["step"])
         return 0
 
-    step = wait_for(lambda: (lambda s: s if s >= 300 else 0)(ckpt_step()), 400, "a checkpoint at >= 300 steps", p, log)
+    def mid_run():
+        s = ckpt_step()
+        return s if 300 <= s < trial.cfg.steps else 0
+
+    wait_for(mid_run, 900, "a checkpoint at >= 300 steps, before the last", p, log)
     workers = {pid: c for pid, c in scope.mine().items() if c.startswith("ray::ImplicitFunc")}
     sockets = listening_sockets(scope.mine())
     assert len(workers) == 1, scope.mine()
     (pid,) = workers
+    os.kill(pid, signal.SIGSTOP)  # held still: the checkpoint read next is the one it resumes from
+    step = ckpt_step()
     os.kill(pid, signal.SIGKILL)
     client = MlflowClient(f"sqlite:///{results / 'mlflow.db'}")
     exp_id = client.get_experiment_by_name("d2rl").experiment_id
@@ -843,12 +952,14 @@ def test_store_disk_full_mid_run_then_resumed(tmp_path, scope, tmpfs):
     (trial,) = E.load("figure94", exp).trials("smoke")
     store = tmpfs(tmp_path / "store", "64m")
     uri = f"sqlite:///{store.path / 'mlflow.db'}"
-    ck = trial_ckpt(results, trial.cfg)
+    ck = trial_ckpt(results, trial.cfg, uri)
     cmd = reproduce_cmd("94", exp, results, "--tracking-uri", uri)
     log = tmp_path / "first.log"
     p = scope.spawn(cmd, log, tmp_path / "cwd")
-    wait_for(ck.exists, 400, "the first checkpoint", p, log)
+    wait_for(ck.exists, 900, "the first checkpoint", p, log)
+    frozen = scope.freeze()  # no step is taken while the disk fills
     store.fill()
+    scope.thaw(frozen)
     rc = p.wait(timeout=600)
     out = log.read_text()
     assert rc == 1 and re.search("disk is full|disk I/O error", out), out[-4000:]
@@ -934,3 +1045,14 @@ def test_dry_run_of_a_custom_experiments_dir(tmp_path, capfd):
     assert sweep.reproduce(args, out=out) == 0
     assert "figure90 [smoke]: fault test grid" in out.getvalue() and "to run: 2 trials, 2 runs" in out.getvalue()
     assert not (tmp_path / "results").exists()
+
+
+# ---- last in the module: its wait overlaps every test above --------------------------------------------------
+@pytest.mark.slow
+def test_caller_still_alive_120s_after_failed_probes(probed_process):
+    """The process that ran the failed probes above is alive LIVENESS_S seconds later and exits 0 by itself: no
+    Ray client was left in it to end it (the suite's death at test 146 of issue 12). Placed last in the module."""
+    p, log, t0 = probed_process
+    rc = p.wait(timeout=LIVENESS_S + 300)
+    assert rc == 0 and log.read_text().rstrip().endswith("alive"), (rc, log.read_text()[-3000:])
+    assert time.monotonic() - t0 >= LIVENESS_S

@@ -13,6 +13,7 @@ import pytest
 
 from d2rl import experiments as E
 from d2rl import identity, sweep
+from d2rl.sweep import store
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -116,8 +117,8 @@ def test_skips_finished_and_packs_the_rest(tmp_path):
     units = {u.trial.variant.label: u.cfg.seeds for u in plan.units}
     assert "MLP-2" not in units and units["MLP-1"] == (2, 3, 4) and units["MLP-4"] == (0, 1, 2, 3, 4)
     assert plan.items[0].finished == 7
-    reasons = sweep.failed_runs(plan, {identity.member_hash(by_label["MLP-4"].cfg, 0),
-                                       identity.member_hash(by_label["MLP-2"].cfg, 0)})
+    reasons = store.failed_runs(store.runs_by_hash(uri, "d2rl"), {identity.member_hash(by_label["MLP-4"].cfg, 0),
+                                                                  identity.member_hash(by_label["MLP-2"].cfg, 0)})
     assert [r[1] for r in reasons] == [failed.info.run_id]
 
 

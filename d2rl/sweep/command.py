@@ -1,0 +1,158 @@
+"""The `d2rl-sweep reproduce` command: its arguments, and the order of work from plan to report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from d2rl.config import ConfigError
+from d2rl.experiments import PROFILES
+from d2rl.sweep import checkpoints, store
+from d2rl.sweep.lock import SweepLock
+from d2rl.sweep.plan import Plan, make_plan, refusal
+from d2rl.sweep.probes import check_launch
+from d2rl.sweep.ray_launch import launch
+from d2rl.sweep.view import print_plan, print_stale
+
+EXIT_OK, EXIT_FAILED_RUNS, EXIT_USAGE = 0, 1, 2
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of `d2rl-sweep reproduce`."""
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--table", metavar="N", help="a table of the paper: 1, 2 or 3")
+    what.add_argument("--figure", metavar="N", help="a figure of the paper: 2, 3, 4, 5, 6a, 6b or 7")
+    what.add_argument("--all", action="store_true", help="every artifact that can be built (lists the others)")
+    p.add_argument("--profile", default="quick", help=f"budget: one of {', '.join(PROFILES)} (default quick)")
+    p.add_argument("--seeds", default=None, help="replace the profile's seeds, e.g. 0,1 or 0-4")
+    p.add_argument("--address", default=None, help="join this Ray cluster (default: start a local one)")
+    p.add_argument("--cpus", type=_int, default=None, help="CPUs of the local Ray instance (default: all)")
+    p.add_argument("--max-concurrent", type=_int, default=1,
+                   help="trials at once (default 1: two cores are shared by env, update and MLflow)")
+    p.add_argument("--tracking-uri", default=None,
+                   help="MLflow URI (default: $MLFLOW_TRACKING_URI, else sqlite:///<results-dir>/mlflow.db)")
+    p.add_argument("--experiment", default="d2rl", help="MLflow experiment name (default d2rl)")
+    p.add_argument("--results-dir", default="results",
+                   help="checkpoints (<dir>/checkpoints/<store key>/<trial hash>) and Ray files (<dir>/ray); "
+                        "default results")
+    p.add_argument("--experiments-dir", default=None,
+                   help="folder of <artifact>.yaml declarations (default: $D2RL_EXPERIMENTS_DIR, else experiments/)")
+    p.add_argument("--dry-run", action="store_true", help="print the grid and the cost; launch and write nothing")
+    p.add_argument("--no-pack", action="store_true", help="one trial per seed instead of one per grid point")
+
+
+def reproduce(args: argparse.Namespace, out=None, err=None) -> int:
+    """`d2rl-sweep reproduce`; returns the exit status (0 ok, 1 failed runs, 2 bad input / refused / locked).
+
+    `out` and `err` default to sys.stdout and sys.stderr as they are at the call (not at import)."""
+    out, err = out or sys.stdout, err or sys.stderr
+    try:
+        plan = make_plan(args)
+    except ConfigError as e:
+        print(f"d2rl-sweep reproduce: error: {e}", file=err)
+        return EXIT_USAGE
+    refused = refusal(plan, args.all)
+    if args.dry_run:
+        print_plan(plan, out=out, detail=True)
+        print_stale(plan, out=out)
+        print("dry run: nothing launched, nothing written", file=out)
+        if refused:
+            print(f"d2rl-sweep reproduce: error: {refused}", file=err)
+        return EXIT_USAGE if refused else EXIT_OK
+    if refused:
+        print(f"d2rl-sweep reproduce: error: {refused}", file=err)
+        return EXIT_USAGE
+    if not plan.units:
+        print_plan(plan, out=out, detail=False)
+        print("nothing to run: every run of the selection is FINISHED in MLflow", file=out)
+        if plan.stale:  # their new runs finished in a sweep that died before it could tag them
+            _supersede(plan, store.runs_by_hash(plan.tracking_uri, plan.experiment) or {}, out)
+        return EXIT_OK
+    root = checkpoints.store_root(plan.results, plan.tracking_uri, plan.experiment)
+    lock = SweepLock(root / "locks", plan.lock_names, plan.tracking_uri)
+    try:
+        check_launch(plan.tracking_uri, plan.results, args)
+        lock.__enter__()
+    except ConfigError as e:
+        print(f"d2rl-sweep reproduce: error: {e}", file=err)
+        return EXIT_USAGE
+    try:
+        from d2rl.tracking import prepare_store
+
+        prepare_store(plan.tracking_uri, plan.experiment)
+    except ConfigError as e:
+        lock.release()
+        print(f"d2rl-sweep reproduce: error: {e}", file=err)
+        return EXIT_USAGE
+    try:
+        return _sweep(plan, args, root, lock, out, err)
+    finally:
+        lock.release()
+
+
+def _sweep(plan: Plan, args: argparse.Namespace, root, lock: SweepLock, out, err) -> int:
+    """Launch under the lock, then report what the store holds for the plan."""
+    print_plan(plan, out=out, detail=False)
+    for note in lock.notes:
+        print(note, file=out)
+    if plan.left_running:
+        print(f"{len(plan.left_running)} run(s) still RUNNING from an earlier sweep that died: each resumes from "
+              "its trial's checkpoint, or is replaced by a new run where none was written", file=out)
+    print_stale(plan, out=out)
+    checkpoints.describe(root, plan.tracking_uri, plan.experiment)
+    for note in checkpoints.set_aside_orphans(root, [u.cfg for u in plan.units], store.client(plan.tracking_uri)):
+        print(note, file=out)
+    errors = launch(plan, args, root, out=out)
+    hashes = plan.member_hashes
+    try:
+        runs = store.runs_by_hash(plan.tracking_uri, plan.experiment, create=False) or {}
+    except Exception as e:  # noqa: BLE001 - the store went away during the sweep: say so, do not crash
+        for msg in errors:
+            print(f"FAILED trial {msg}", file=out)
+        print(f"d2rl-sweep reproduce: error: cannot read MLflow at {plan.tracking_uri!r} after the sweep: {e}",
+              file=err)
+        return EXIT_FAILED_RUNS
+    failed = store.failed_runs(runs, hashes)
+    done = {h for h in hashes if any(st == "FINISHED" for _, st, _ in runs.get(h, []))}
+    running = [h for h in hashes - done if any(st == "RUNNING" for _, st, _ in runs.get(h, []))]
+    unfinished = len(hashes - done)
+    print(f"finished: {len(hashes) - unfinished}/{len(hashes)} runs", file=out)
+    _supersede(plan, runs, out)
+    for name, rid, reason in failed:
+        print(f"FAILED run {name} ({rid}): {reason}", file=out)
+    for e in errors:
+        print(f"FAILED trial {e}", file=out)
+    if running:
+        print(f"{len(running)} run(s) left RUNNING (their trial died or could not write to MLflow): run the same "
+              "command again to resume them from their checkpoints", file=out)
+    if plan.refused:
+        print(f"refused (cannot run yet): {', '.join(plan.refused)}", file=out)
+    if failed or errors or unfinished:
+        if unfinished and not failed and not errors:
+            print(f"{unfinished} runs did not finish (see {plan.results / 'ray'})", file=out)
+        return EXIT_FAILED_RUNS
+    return EXIT_OK
+
+
+def _supersede(plan: Plan, runs: store.Runs, out) -> None:
+    tagged, waiting = store.supersede(plan.tracking_uri, plan.stale, runs)
+    for s, new in tagged:
+        print(f"superseded: stale run {s.name} ({s.run_id}) tagged superseded={new} (kept)", file=out)
+    if waiting:
+        print(f"{len(waiting)} stale run(s) keep no superseded tag yet: their new runs did not finish", file=out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point (`python -m d2rl.sweep ...`); the CLI wires `reproduce` as a subcommand."""
+    import d2rl.sweep
+
+    p = argparse.ArgumentParser(prog="d2rl-sweep reproduce", description=d2rl.sweep.__doc__.split("\n\n")[0])
+    add_arguments(p)
+    return reproduce(p.parse_args(argv))

@@ -1,0 +1,184 @@
+"""The plan of a sweep: which artifacts, which grid points, which seeds still need training (nothing launched).
+
+Everything is validated here (bad input: ConfigError, exit 2); the store is only read. The unfinished seeds of
+a grid point are packed into one trial (`Unit`); a run FINISHED in MLflow under the planned `config_hash` is
+skipped, one FINISHED under an older identity is listed as stale (`store.stale_runs`) and planned again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from d2rl import identity
+from d2rl.config import ConfigError, RunConfig, parse_seeds
+from d2rl.experiments import PROFILES, Artifact, Trial, load, names
+from d2rl.sweep import store
+from d2rl.sweep.cost import estimate
+from d2rl.sweep.probes import PROBE_TIMEOUT_S
+
+
+@dataclass
+class Unit:
+    """One Tune trial: a grid point with the seeds that still need training."""
+
+    trial: Trial
+    cfg: RunConfig
+    est: dict[str, float]
+
+    @property
+    def tags(self) -> dict[str, str]:
+        return self.trial.tags
+
+
+@dataclass
+class ArtifactPlan:
+    artifact: Artifact
+    trials: list[Trial]
+    units: list[Unit] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+    """Why it cannot run yet ([] = it can); a refused artifact is shown by --dry-run, never launched."""
+    finished: int = 0
+    shared: int = 0
+    """Runs that another selected artifact already plans (e.g. Table 3 and Figure 4)."""
+
+    @property
+    def runs(self) -> int:
+        return sum(len(t.cfg.seeds) for t in self.trials)
+
+
+@dataclass
+class Plan:
+    profile: str
+    items: list[ArtifactPlan]
+    tracking_uri: str
+    experiment: str
+    results: Path
+    concurrency: int = 1
+    store_checked: bool = False
+    left_running: list[str] = field(default_factory=list)
+    """config_hash of planned runs that MLflow shows RUNNING: left by a killed sweep (resumed or replaced)."""
+    stale: list[store.Stale] = field(default_factory=list)
+    """FINISHED runs of planned points under an older identity: rerun, then tagged `superseded`."""
+
+    @property
+    def units(self) -> list[Unit]:
+        """What would launch: the units of the artifacts that can run."""
+        return [u for it in self.items if not it.missing for u in it.units]
+
+    @property
+    def refused(self) -> dict[str, list[str]]:
+        return {it.artifact.name: it.missing for it in self.items if it.missing}
+
+    @property
+    def member_hashes(self) -> set[str]:
+        """config_hash of every run that would launch."""
+        return {identity.member_hash(u.cfg, s) for u in self.units for s in u.cfg.seeds}
+
+    @property
+    def lock_names(self) -> list[str]:
+        """The artifacts whose runs would launch (a reusing artifact's runs are the reused one's)."""
+        return sorted({u.tags.get("artifact", it.artifact.name) for it in self.items if not it.missing
+                       for u in it.units})
+
+
+def select(args: argparse.Namespace) -> list[str]:
+    available = names(getattr(args, "experiments_dir", None))
+    if args.all:
+        return available
+    kind, value = ("table", args.table) if args.table is not None else ("figure", args.figure)
+    value = str(value).strip().lower()
+    name = f"{kind}{value}"
+    if name not in available:
+        choices = [n[len(kind):] for n in available if n.startswith(kind)]
+        raise ConfigError(f"unknown --{kind} {value!r}; valid choices: {', '.join(choices)}")
+    return [name]
+
+
+def default_tracking_uri(results: Path) -> str:
+    return os.environ.get("MLFLOW_TRACKING_URI") or f"sqlite:///{(results / 'mlflow.db').resolve()}"
+
+
+def check_uri_form(uri: str) -> None:
+    if not uri.startswith(("sqlite:///", "http://", "https://")):
+        raise ConfigError(f"unsupported --tracking-uri {uri!r}; valid forms: sqlite:///<path>.db, http://<host>:<port>")
+
+
+def make_plan(args: argparse.Namespace) -> Plan:
+    """Everything checked, nothing launched or written (except the MLflow lookup, which only reads)."""
+    if args.profile not in PROFILES:
+        raise ConfigError(f"unknown --profile {args.profile!r}; valid profiles: {', '.join(PROFILES)}")
+    seeds = parse_seeds(args.seeds) if args.seeds is not None else None
+    if isinstance(args.max_concurrent, bool) or not isinstance(args.max_concurrent, int) or args.max_concurrent < 1:
+        raise ConfigError(f"--max-concurrent must be an integer >= 1, got {args.max_concurrent!r}")
+    if args.cpus is not None and args.cpus < 1:
+        raise ConfigError(f"--cpus must be an integer >= 1, got {args.cpus!r}")
+    selected = select(args)
+    results = Path(args.results_dir).resolve()
+    uri = args.tracking_uri or default_tracking_uri(results)
+    check_uri_form(uri)
+
+    items = []
+    for name in selected:
+        art = load(name, getattr(args, "experiments_dir", None))
+        art.profile(args.profile)
+        items.append(ArtifactPlan(art, art.trials(args.profile, seeds), missing=art.missing(args.profile)))
+    plan = Plan(args.profile, items, uri, args.experiment, results, concurrency=args.max_concurrent)
+    try:
+        if uri.startswith(("http://", "https://")):
+            from d2rl.tracking import probe_http
+
+            probe_http(uri, timeout=PROBE_TIMEOUT_S)  # MLflow's client would retry a dead server for minutes
+        runs = store.runs_by_hash(plan.tracking_uri, plan.experiment, create=False)
+    except Exception as e:  # noqa: BLE001 - an unreachable store: a dry run still shows the grid
+        if not args.dry_run:
+            msg = str(e) if isinstance(e, ConfigError) else f"cannot read MLflow at {uri!r}: {e}"
+            raise ConfigError(msg) from None
+        print(f"warning: cannot read MLflow at {uri!r} ({type(e).__name__}); counting nothing as finished",
+              file=sys.stderr)
+        runs = None
+    pack(plan, store.finished(runs), pack=not args.no_pack)
+    plan.left_running = store.running(runs, plan.member_hashes)
+    points = {identity.point_hash(t.cfg, s): identity.member_hash(t.cfg, s)
+              for it in plan.items if not it.missing for t in it.trials for s in t.cfg.seeds}
+    plan.stale = store.stale_runs(runs, points)
+    return plan
+
+
+def refusal(plan: Plan, all_selected: bool) -> str | None:
+    """The error that stops a launch: the one selected artifact is refused, or every one is."""
+    refused = plan.refused
+    if refused and not all_selected:
+        name, miss = next(iter(refused.items()))
+        return f"{name} cannot run yet (profile {plan.profile}); missing:\n  - " + "\n  - ".join(miss)
+    if len(refused) == len(plan.items):
+        return "no selected artifact can run yet; missing pieces:\n" + "\n".join(
+            f"  {n}:\n    - " + "\n    - ".join(m) for n, m in refused.items())
+    return None
+
+
+def pack(plan: Plan, finished: set[str] | None, pack: bool) -> None:
+    """Fill each artifact's units with the seeds neither FINISHED nor planned by an artifact above."""
+    seen: set[str] = set()
+    plan.store_checked = finished is not None
+    finished = finished or set()
+    for it in sorted(plan.items, key=lambda it: bool(it.missing)):
+        for t in it.trials:
+            todo = []
+            for s in t.cfg.seeds:
+                h = identity.member_hash(t.cfg, s)
+                if h in finished:
+                    it.finished += 1
+                elif h in seen:
+                    it.shared += 1
+                else:
+                    todo.append(s)
+                seen.add(h)
+            groups = [todo] if pack else [[s] for s in todo]
+            for g in groups:
+                if g:
+                    cfg = t.cfg.replace(seeds=tuple(g))
+                    it.units.append(Unit(t, cfg, estimate(cfg)))

@@ -1,0 +1,168 @@
+"""The Ray launch: one Ray Tune trial per packed grid point, each calling `d2rl.train.train`.
+
+A trial whose worker dies (SIGKILL, OOM) is restarted up to TRIAL_RETRIES times and resumes from its checkpoint
+with the same MLflow runs. An exception in training ends only that trial: its runs are FAILED with a
+`failure_reason` tag and the rest of the sweep goes on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from d2rl.config import RunConfig
+from d2rl.sweep.checkpoints import trial_dir
+from d2rl.sweep.plan import Plan
+from d2rl.sweep.view import LiveView, fmt_seeds
+
+TRIAL_RETRIES = 2
+"""Restarts of a trial whose worker process died (each resumes from the trial's checkpoint). An exception in
+training is not retried: `run_unit` returns it, its runs are already FAILED with the reason."""
+
+
+def _make_callback(view: LiveView):
+    from ray import tune
+
+    class _Cb(tune.Callback):
+        def _index(self, trial) -> int:
+            return int(trial.config["unit"])
+
+        def on_trial_start(self, iteration, trials, trial, **info):
+            view.started[self._index(trial)] = time.monotonic()
+            view.show(force=view.tty)
+
+        def on_trial_complete(self, iteration, trials, trial, **info):
+            i = self._index(trial)
+            view.done[i] = time.monotonic()
+            if (trial.last_result or {}).get("error"):
+                view.failed.add(i)
+            view.show(force=True)
+
+        def on_trial_error(self, iteration, trials, trial, **info):
+            i = self._index(trial)
+            view.done[i] = time.monotonic()
+            view.failed.add(i)
+            view.show(force=True)
+
+        def on_step_begin(self, iteration, trials, **info):
+            view.show()
+
+    return _Cb()
+
+
+def run_unit(config: dict, units: list[dict], tracking_uri: str, experiment: str, ckpt_root: str) -> dict:
+    """Body of one Tune trial (in a Ray worker): train one packed grid point."""
+    from d2rl.tracking import MLflowSink
+    from d2rl.train import train
+
+    u = units[int(config["unit"])]
+    cfg = RunConfig.from_dict(u["cfg"])
+    try:
+        sink = MLflowSink(tracking_uri, experiment)
+        out = train(cfg, sink, ckpt_dir=trial_dir(Path(ckpt_root), cfg), resume=True, progress=False,
+                    tags=u["tags"])
+    except Exception as e:  # noqa: BLE001 - train marked the runs FAILED; returned so that Tune does not retry
+        import traceback
+
+        traceback.print_exc()  # into the trial's log under <results>/ray
+        return {"members": len(cfg.seeds), "failed": len(cfg.seeds), "error": f"{type(e).__name__}: {e}"[:2000]}
+    return {"members": len(out), "failed": sum(1 for o in out if o.get("status") != "FINISHED")}
+
+
+def _worker_env(threads: int) -> dict[str, str]:
+    return {
+        "D2RL_THREADS": str(threads), "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads),
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "RAY_CHDIR_TO_TRIAL_DIR": "0",
+        "PYTHONWARNINGS": "ignore",
+    }
+
+
+def launch(plan: Plan, args: argparse.Namespace, ckpt_root: Path, out=sys.stdout) -> list[str]:
+    """Run the plan's units through Ray Tune (checkpoints under `ckpt_root`); returns descriptions of trials Tune
+    saw fail."""
+    units = plan.units
+    if not args.address:  # a local Ray advertises and binds 127.0.0.1 only with this off (read at `import ray`)
+        os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # with verbose=0: no tables of Ray's own
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+    os.environ["RAY_CHDIR_TO_TRIAL_DIR"] = "0"
+    import logging
+
+    import ray
+    from ray import tune
+
+    storage = plan.results / "ray"
+    storage.mkdir(parents=True, exist_ok=True)
+    ckpt_root.mkdir(parents=True, exist_ok=True)
+    started_here, temp = False, None
+    if not ray.is_initialized():
+        common = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING,
+                      configure_logging=True, runtime_env={"env_vars": _worker_env(1)})
+        if args.address:
+            ray.init(address=args.address, **common)
+        else:
+            # Ray's sockets live under it (a path of at most 107 bytes): a short root, $RAY_TMPDIR or /tmp
+            temp = tempfile.mkdtemp(prefix="d2rl-ray-", dir=os.environ.get("RAY_TMPDIR") or "/tmp")
+            from ray._private import ray_constants
+
+            # else Ray replaces 127.0.0.1 by the host's public address and listens on every interface
+            ray_constants.ENABLE_RAY_CLUSTER = False  # (ray imported earlier in this process read the env var)
+            ray.init(num_cpus=args.cpus or os.cpu_count() or 2, _temp_dir=temp,
+                     _node_ip_address="127.0.0.1", **common)
+            host = ray.get_runtime_context().gcs_address.rsplit(":", 1)[0]
+            if host not in ("127.0.0.1", "localhost", "::1"):
+                ray.shutdown()
+                raise RuntimeError(f"the local Ray came up on {host}, not 127.0.0.1; pass --address to use a "
+                                   "cluster on purpose")
+        started_here = True
+    logging.getLogger("ray.tune").setLevel(logging.CRITICAL)  # trial errors: reported below, with their logs
+    errors: list[str] = []
+    try:
+        payload = [{"cfg": u.cfg.to_dict(), "tags": dict(u.tags)} for u in units]
+        fn = tune.with_parameters(run_unit, units=payload, tracking_uri=plan.tracking_uri,
+                                  experiment=plan.experiment, ckpt_root=str(ckpt_root))
+        fn = tune.with_resources(fn, {"cpu": 1})
+        view = LiveView(units, min(args.max_concurrent, len(units)), out=out)
+        label = "-".join(it.artifact.name for it in plan.items) if len(plan.items) <= 3 else "all"
+        tuner = tune.Tuner(
+            fn,
+            param_space={"unit": tune.grid_search(list(range(len(units))))},
+            tune_config=tune.TuneConfig(max_concurrent_trials=args.max_concurrent, reuse_actors=True),
+            run_config=tune.RunConfig(
+                name=f"{label}-{plan.profile}-{time.strftime('%Y%m%d-%H%M%S')}",
+                storage_path=str(storage), verbose=0, callbacks=[_make_callback(view)],
+                failure_config=tune.FailureConfig(max_failures=TRIAL_RETRIES),
+                checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
+            ),
+        )
+        view.show(force=True)
+        grid = tuner.fit()
+        view.close()
+        for r in grid:
+            i = int(r.config["unit"]) if r.config else -1
+            what = f"{units[i].trial.label} seeds {fmt_seeds(units[i].cfg.seeds)}" if i >= 0 else "?"
+            if r.error is not None:
+                first = str(r.error).strip().splitlines()
+                errors.append(f"{what}: {first[-1] if first else type(r.error).__name__} (log: {r.path})")
+            elif (r.metrics or {}).get("error"):
+                errors.append(f"{what}: {_summary(r.metrics['error'])} (log: {r.path})")
+    finally:
+        if started_here:
+            ray.shutdown()
+        if temp is not None:  # Ray's session files of a local instance; trial logs stay under <results>/ray
+            if errors:
+                print(f"Ray session files kept for inspection: {temp}", file=out)
+            else:
+                shutil.rmtree(temp, ignore_errors=True)
+    return errors
+
+
+def _summary(error: str, limit: int = 400) -> str:
+    """An error on one line, without SQL and parameter dumps (an MlflowException's cause is on its 2nd line)."""
+    skip = ("[SQL", "[parameters", "(Background")
+    return " ".join(ln.strip() for ln in error.splitlines() if ln.strip() and not ln.startswith(skip))[:limit]
