@@ -35,15 +35,20 @@ paper_values:     # THE PAPER'S NUMBERS, for side-by-side display only; never ou
     rwrl:cartpole-swingup-medium: {TD3: {mean: 68, sd: 2}, TD3-D2RL: {mean: 138, sd: 16, bold: true}}
 profiles:
   paper:
+    note: "The paper's budget: 500K environment steps, 5 seeds, scores read at 100K and 500K."
     steps: 500000
     seeds: [0, 1, 2, 3, 4]
     width: 256                # our choice: TD3's own 256 (sfujim/TD3); the paper's 1024 for DM Control is stated for SAC/CURL
-    eval_every: 5000
+    eval_every: 5000          # our choice; the scores are read at 100K and 500K
     eval_episodes: 10
     start_steps: null         # sfujim/TD3: 25000
     score_steps: [100000, 500000]
   quick:
-    note: "16 members x 11k updates ~ 176k member-updates"
+    note: >-
+      Pipeline check at reduced scale, not a reproduction: 8 trials x 2 packed seeds = 16 members, 12,000 env
+      steps each (11,000 TD3 updates after a 1,000-step random start: 176,000 member-updates), width 64; the
+      6,000 and 12,000 scores stand in for 100K and 500K. About 14 min at --max-concurrent 1 by the cost model
+      (d2rl-sweep reproduce --table 2 --profile quick --dry-run).
     steps: 12000
     seeds: [0, 1]
     width: 64
@@ -52,6 +57,7 @@ profiles:
     start_steps: 1000
     score_steps: [6000, 12000]
   smoke:
+    note: "plumbing only (8 trials of 600 steps, 400 TD3 updates each): every env, wrapper and variant builds and trains"
     steps: 600
     seeds: [0]
     width: 32
@@ -60,6 +66,11 @@ profiles:
     start_steps: 200
     score_steps: [300, 600]
 notes:
-  - "The Real-World RL suite is not installable here: rwrl:<domain>-<task>-<challenge> are our own wrappers over dm_control built from ../shared/specs/rwrl-combined-challenges.md (combined challenge easy / medium)."
-  - "The paper's values are low (tens to hundreds) for tasks whose dm_control returns reach 1000: the paper does not say how it scaled them; compare shapes, not levels."
+  - "The Real-World RL suite is not installable here: rwrl:<domain>-<task>-<level> are our own wrappers over dm_control (d2rl/envs/rwrl.py), built from ../shared/specs/rwrl-combined-challenges.md: the suite's combined challenge at level easy or medium, with its observation pipeline (noise, dropped, stuck, delay, dummy dimensions), action pipeline (delay, clipped noise, repetition), reward delay, and the physics perturbation redrawn uniformly every episode (walker thigh length; cartpole pole length and mass)."
+  - "The paper's values are low (tens to hundreds) for tasks whose dm_control returns reach 1000: the paper does not say how it scaled them; compare the shapes (D2RL vs MLP, easy vs medium), not the levels."
   - "Width 256 is our choice (TD3's own); the paper does not state TD3's width on the RWRL suite."
+  - "TD3's random start (25,000 steps) and its other values are the authors' code defaults; the paper gives none for this table."
+  - "Evaluation (our choice; the paper does not say): the deterministic policy on separate instances of the same challenged env (own seeds), so the evaluation return is the sum of the rewards the challenged env returns (delayed, under the perturbation), as the suite reports them; evaluation every 5,000 steps, 10 episodes."
+  - "As in the suite's code, the effects' state (delay buffers, stuck and dropped counters, a held action) carries over from one episode to the next within an env; the perturbation's std column belongs to the suite's other schedulers and is unused by its uniform one."
+  - "The trunks' inputs include the dummy dimensions: 34 (walker easy), 44 (walker medium), 15 (cartpole easy), 25 (cartpole medium); action repeat 1 (the task's own 25 ms / 10 ms control step)."
+  - "Claim 5 compares the loss from easy to medium of TD3-D2RL with TD3's on the same runs as the table."
