@@ -192,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {p}")
     for line in kept:
         print(line)
-    folders = sorted({str(p.parent) for p in written})
+    folders = sorted({str(p.parent.resolve()) for p in written if p.parent.name != "rliable"})
     print(f"d2rl-plot: wrote {len(written)} file(s) into {', '.join(folders) or 'nothing'}")
     return 0
 
