@@ -295,10 +295,10 @@ def step_envs(m: Members, p: Progress, act: np.ndarray, sink: Sink) -> dict[str,
     next_obs, reached = np.empty_like(p.obs), np.empty_like(p.obs)
     rew, term = np.zeros(K, np.float32), np.zeros(K, np.float32)
     for k, env in enumerate(m.train_envs):
-        o, r, te, tr, _ = env.step(act[k])
+        o, r, te, tr, info = env.step(act[k])
         rew[k], term[k], reached[k] = r, float(te), o
         p.ep_ret[k] += r
-        p.ep_len[k] += m.repeat  # environment steps, as the budget counts them
+        p.ep_len[k] += info.get("env_steps", m.repeat)  # environment steps (the last decision may end early)
         if te or tr:
             if k not in p.failed:
                 sink.log(k, {"train/episode_return": p.ep_ret[k], "train/episode_length": p.ep_len[k]}, step)

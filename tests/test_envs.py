@@ -154,6 +154,19 @@ def test_gym_action_repeat():
     assert describe("gym:Pendulum-v1", action_repeat=2)["env_max_episode_steps"] == 100
 
 
+@pytest.mark.parametrize("spec,limit", [("gym:Pendulum-v1", 200), ("dmc:cartpole-swingup", 1000)])
+def test_step_reports_the_environment_steps_it_took(spec, limit):
+    """Repeat 3 does not divide the time limit: the episode's last decision takes fewer steps, and says so."""
+    env = make(spec, 0, action_repeat=3)
+    env.reset()
+    taken, done = [], False
+    while not done:
+        _, _, term, trunc, info = env.step(np.zeros(env.action_space.shape, np.float32))
+        taken.append(info["env_steps"])
+        done = term or trunc
+    assert sum(taken) == limit and taken[-1] == limit % 3 and set(taken[:-1]) == {3}
+
+
 # ---- pixels -------------------------------------------------------------------------------------
 def test_pixels_shape_dtype_and_default_repeat():
     env = make("dmc:cartpole-swingup", 0, obs="pixels")

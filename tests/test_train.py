@@ -139,13 +139,15 @@ def test_resume_restores_the_srank_sampling_stream(tmp_path, monkeypatch):
     assert draws[0] == whole[2]
 
 
-def test_episode_metrics_count_environment_steps(tmp_path):
-    """With action repeat 4, Pendulum's 200-step episodes end at steps 200 and 400 and last 200 environment steps."""
-    cfg = TINY.replace(seeds=(0,), steps=400, eval_every=200, action_repeat=4)
+@pytest.mark.parametrize("repeat,ends", [(4, [200, 400]), (3, [201, 402])])
+def test_episode_metrics_count_environment_steps(tmp_path, repeat, ends):
+    """Pendulum's episodes last 200 environment steps whatever the repeat, and are logged at the step reached
+    (repeat 3: the 67th decision ends the episode after 2 of its 3 steps, at step 201 of the budget's clock)."""
+    cfg = TINY.replace(seeds=(0,), steps=402 if repeat == 3 else 400, eval_every=200, action_repeat=repeat)
     sink = MemorySink()
     train(cfg, sink, ckpt_dir=tmp_path, progress=False)
-    assert [s for s, _ in sink.curve(0, "train/episode_return")] == [200, 400]
-    assert sink.curve(0, "train/episode_length") == [(200, 200.0), (400, 200.0)]
+    assert [s for s, _ in sink.curve(0, "train/episode_return")] == ends
+    assert sink.curve(0, "train/episode_length") == [(s, 200.0) for s in ends]
 
 
 @pytest.mark.parametrize("quality,shadows", [("fast", False), ("paper", True)])

@@ -133,15 +133,17 @@ class DMCEnv(gym.Env):
         a = np.clip(action, -1.0, 1.0)
         if not self._identity:
             a = a * self._scale + self._offset
-        total = 0.0
+        total, n = 0.0, 0
         for _ in range(self._repeat):
+            n += 1
             ts = self._env.step(a)
             total += ts.reward or 0.0
             if ts.last():
                 break
         last = ts.last()
         terminated = last and ts.discount == 0.0
-        return self._observe(ts), float(total), terminated, last and not terminated, {}
+        info = {"env_steps": n}  # fewer than the repeat when the episode ends inside it
+        return self._observe(ts), float(total), terminated, last and not terminated, info
 
     def close(self) -> None:
         self._camera = None

@@ -57,10 +57,12 @@ class GymAdapter(gym.Wrapper):
 
     def step(self, action):
         a = np.clip(action, -1.0, 1.0) * self._scale + self._offset
-        total = 0.0
+        total, n = 0.0, 0
         for _ in range(self._repeat):
+            n += 1
             obs, reward, terminated, truncated, info = self.env.step(a)
             total += float(reward)
             if terminated or truncated:
                 break
+        info = {**info, "env_steps": n}  # fewer than the repeat when the episode ends inside it
         return np.asarray(obs, dtype=np.float32).ravel(), total, terminated, truncated, info
