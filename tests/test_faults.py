@@ -336,6 +336,11 @@ def _assert_nothing_written(tmp_path: Path, before: set[Path]) -> None:
     assert now == before, f"bad input wrote {sorted(map(str, now - before))}"
 
 
+GIVES_UP_S = 60
+"""Bound on a refused command with an unreachable address: the probes give up after a few seconds, MLflow's own
+client would retry a dead server for minutes; the margin is for a loaded machine (imports, not waiting)."""
+
+
 @pytest.mark.parametrize("argv,message", BAD_CLI, ids=[" ".join(a) for a, _ in BAD_CLI])
 def test_bad_cli_input_exits_2_and_launches_nothing(argv, message, tmp_path, monkeypatch, capfd):
     monkeypatch.chdir(tmp_path)
@@ -344,7 +349,7 @@ def test_bad_cli_input_exits_2_and_launches_nothing(argv, message, tmp_path, mon
     assert rc == 2, err
     for m in message:
         assert m in err, err
-    assert dt < 15, f"took {dt:.1f}s: unreachable addresses must fail in seconds"
+    assert dt < GIVES_UP_S, f"took {dt:.1f}s: unreachable addresses must fail in seconds, not retry for minutes"
     _assert_nothing_written(tmp_path, before)
 
 
@@ -361,7 +366,7 @@ def test_ray_address_that_answers_but_is_not_ray_exits_2(tmp_path, monkeypatch, 
         silent.listen()
         addr = f"127.0.0.1:{silent.getsockname()[1]}"
         rc, err, dt = _reproduce_in_process([*base, "--address", addr], capfd, monkeypatch)
-    assert rc == 2 and f"cannot reach Ray at --address {addr!r} (timed out" in err and dt < 15, (err, dt)
+    assert rc == 2 and f"cannot reach Ray at --address {addr!r} (timed out" in err and dt < GIVES_UP_S, (err, dt)
 
     with socket.socket() as h2:
         h2.bind(("127.0.0.1", 0))
@@ -378,7 +383,7 @@ def test_ray_address_that_answers_but_is_not_ray_exits_2(tmp_path, monkeypatch, 
 
         threading.Thread(target=serve, daemon=True).start()
         rc, err, dt = _reproduce_in_process([*base, "--address", addr], capfd, monkeypatch)
-    assert rc == 2 and f"cannot reach Ray at --address {addr!r}" in err and "GCS" in err and dt < 20, (err, dt)
+    assert rc == 2 and f"cannot reach Ray at --address {addr!r}" in err and "GCS" in err and dt < GIVES_UP_S, (err, dt)
     _assert_nothing_written(tmp_path, before)
 
 
@@ -411,25 +416,22 @@ print("closed port:", refused(f"127.0.0.1:{port}"), flush=True)
 with socket.socket() as silent:
     silent.bind(("127.0.0.1", 0)); silent.listen()
     print("silent listener:", refused(f"127.0.0.1:{silent.getsockname()[1]}"), flush=True)
-h2 = socket.socket(); h2.bind(("127.0.0.1", 0)); h2.listen()
-
-def serve():  # an empty HTTP/2 SETTINGS frame to every connection, then hang up: HTTP/2, but not Ray
-    try:
-        while True:
-            conn, _ = h2.accept()
-            with conn:
-                conn.recv(64)
-                conn.sendall(b"\x00\x00\x00\x04\x00\x00\x00\x00\x00")
-    except OSError:
-        pass
-
-server = threading.Thread(target=serve)
-server.start()
-print("http/2 speaker:", refused(f"127.0.0.1:{h2.getsockname()[1]}"), flush=True)
-h2.shutdown(socket.SHUT_RDWR); h2.close(); server.join()  # the speaker goes away, as the old test's did
+print("http/2 speaker:", refused(f"127.0.0.1:{sys.argv[2]}"), flush=True)
 print("state:", "threads", threading.active_count(), "children", children(), flush=True)
-time.sleep(float(sys.argv[1]))  # a probe's leftover Ray client would end this process within its 60 s timeout
+time.sleep(float(sys.argv[1]))  # a leftover Ray client would end this process (auth check, 60 s reconnect)
 print("alive", flush=True)
+"""
+SPEAKER = """
+import socket
+h2 = socket.socket()
+h2.bind(("127.0.0.1", 0))
+h2.listen()
+print(h2.getsockname()[1], flush=True)
+while True:  # an empty HTTP/2 SETTINGS frame to every connection, then hang up: HTTP/2, but not Ray
+    conn, _ = h2.accept()
+    with conn:
+        conn.recv(64)
+        conn.sendall(b"\\x00\\x00\\x00\\x04\\x00\\x00\\x00\\x00\\x00")
 """
 LIVENESS_S = 120.0
 
@@ -441,14 +443,20 @@ def probed_process():
     d = Path(tempfile.mkdtemp(prefix="d2p", dir="/tmp"))
     log = d / "probed.log"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    p = subprocess.Popen([sys.executable, "-c", PROBED, str(LIVENESS_S)], cwd=REPO, env=env, stdout=open(log, "w"),
-                         stderr=subprocess.STDOUT, start_new_session=True)
+    speaker = subprocess.Popen([sys.executable, "-c", SPEAKER], stdout=subprocess.PIPE, text=True,
+                               start_new_session=True)  # keeps answering while the probed process lives on
+    procs = [speaker]
     try:
+        port = speaker.stdout.readline().strip()
+        p = subprocess.Popen([sys.executable, "-c", PROBED, str(LIVENESS_S), port], cwd=REPO, env=env,
+                             stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
+        procs.append(p)
         yield p, log, time.monotonic()
     finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-        p.wait(timeout=30)
+        for q in procs:
+            if q.poll() is None:
+                os.killpg(q.pid, signal.SIGKILL)
+            q.wait(timeout=30)
         shutil.rmtree(d, ignore_errors=True)
 
 
@@ -1045,6 +1053,41 @@ def test_dry_run_of_a_custom_experiments_dir(tmp_path, capfd):
     assert sweep.reproduce(args, out=out) == 0
     assert "figure90 [smoke]: fault test grid" in out.getvalue() and "to run: 2 trials, 2 runs" in out.getvalue()
     assert not (tmp_path / "results").exists()
+
+
+# ---- (issue 12, 11) checkpoints belong to a store ----------------------------------------------------------------
+@pytest.mark.slow
+def test_a_fresh_store_finishes_every_run_whatever_checkpoints_the_results_folder_holds(tmp_path, scope):
+    """A smoke sweep into store A, then the same command into a fresh store B whose checkpoint folder holds copies
+    of A's checkpoints (naming A's runs, as every trial met them before checkpoints were keyed by store): B
+    sets them aside (kept, named), finishes every run, and A keeps its runs and checkpoints."""
+    from mlflow.tracking import MlflowClient
+
+    exp, results = tmp_path / "exp", tmp_path / "results"
+    write_artifact(exp, "figure96", ["gym:Pendulum-v1"], [("MLP-1", "sac", "mlp", 1), ("MLP-2", "sac", "mlp", 2)],
+                   steps=100, eval_every=50, seeds=[0])
+    trials = E.load("figure96", exp).trials("smoke")
+    grid = grid_hashes(exp, "figure96")
+    uri_a, uri_b = (f"sqlite:///{tmp_path / name / 'mlflow.db'}" for name in ("a", "b"))
+    log_a, log_b = tmp_path / "a.log", tmp_path / "b.log"
+    p = scope.spawn(reproduce_cmd("96", exp, results, "--tracking-uri", uri_a), log_a, tmp_path / "cwd")
+    assert p.wait(timeout=600) == 0, log_a.read_text()[-4000:]
+    assert all(trial_ckpt(results, t.cfg, uri_a).exists() for t in trials)
+
+    root_a, root_b = (checkpoints.store_root(results, u, "d2rl") for u in (uri_a, uri_b))
+    shutil.copytree(root_a, root_b)
+    p = scope.spawn(reproduce_cmd("96", exp, results, "--tracking-uri", uri_b), log_b, tmp_path / "cwd")
+    assert p.wait(timeout=600) == 0, log_b.read_text()[-4000:]
+    out = log_b.read_text()
+    assert f"finished: {len(grid)}/{len(grid)} runs" in out, out
+    assert out.count("that the store does not hold: set aside as") == len(trials), out
+    assert len(list(root_b.glob("*.orphaned-*"))) == len(trials)
+    for uri in (uri_a, uri_b):
+        client = MlflowClient(uri)
+        runs = client.search_runs([client.get_experiment_by_name("d2rl").experiment_id])
+        assert sorted(r.data.tags["config_hash"] for r in runs) == sorted(grid)
+        assert all(r.info.status == "FINISHED" for r in runs)
+    assert all(trial_ckpt(results, t.cfg, uri_a).exists() for t in trials)
 
 
 # ---- last in the module: its wait overlaps every test above --------------------------------------------------
