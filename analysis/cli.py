@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
     import pandas as pd
 
     from analysis import claims, figures, load, stats, tables
-    from analysis.select import has_runs, missing, select, unbuilt
+    from analysis.select import member_runs, missing, select, unbuilt
 
     try:
         from d2rl import experiments
@@ -120,7 +120,15 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
         print(f"no runs with tag profile={args.profile!r} in {source}", file=sys.stderr)
     written: list[Path] = []
     kept: list[str] = []
-    with_runs = {n for n, a in declared.items() if _usable(a, args.profile) and has_runs(df, a, args.profile)}
+    # (runs of declared members in the table, declared members) per artifact
+    held = {n: member_runs(df, a, args.profile) for n, a in declared.items() if _usable(a, args.profile)}
+
+    def replaceable(name: str) -> bool:
+        """Default folder: an artifact's committed files are replaced only by a table that holds a run of
+        every declared member (Figure 6a reuses two of Figure 2's variants: Figure 2 alone must not redraw
+        it with half its curves); an artifact without files there is drawn from any run."""
+        have, n = held.get(name, (0, 0))
+        return have > 0 and (have == n or not _has_output(declared[name], out))
 
     csv_path = out / "runs.csv"
     if full or not from_csv or Path(source).resolve() != csv_path.resolve():
@@ -138,9 +146,11 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
             a.kind == "table" and args.command in ("tables", "all"))
         if not wants:
             continue
-        if not full and name not in with_runs:
+        if not full and not replaceable(name):
+            have, n = held.get(name, (0, 0))
             if _has_output(a, out):
-                kept.append(f"kept {out / name}.* as it was: no runs of {name} in {source}")
+                runs = f"no runs of {name}" if have == 0 else f"runs of only {have} of {n} declared members of {name}"
+                kept.append(f"kept {out / name}.* as it was: {runs} in {source} (pass --out DIR to draw them)")
             else:
                 kept.append(f"skipped {name}: no runs in {source} (pass --out DIR to draw it empty)")
             continue
@@ -154,10 +164,11 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
     if args.command in ("claims", "all"):
         only = sorted({n for a in arts.values() for n in a.claims}) if args.artifact else None
         testing = [n for n, a in declared.items() if only is None or set(a.claims) & set(only)]
-        lacking = [n for n in testing if n not in with_runs and _has_output(declared[n], out)]
+        lacking = [n for n in testing if n in held and not replaceable(n) and _has_output(declared[n], out)]
         if not full and lacking and (out / "CLAIMS.md").is_file():
             kept.append(f"kept {out / 'CLAIMS.md'} and missing.csv as they were: {', '.join(lacking)} "
-                        f"{'has' if len(lacking) == 1 else 'have'} results there but no runs in {source} "
+                        f"{'has' if len(lacking) == 1 else 'have'} results there but not every declared run in "
+                        f"{source} "
                         "(pass --out DIR for the verdicts of these runs alone)")
         else:
             miss = pd.concat([missing(df, declared[n], args.profile) for n in testing

@@ -124,9 +124,10 @@ def unbuilt(artifact: Any, profile: str) -> dict[tuple[str, str], list[str]]:
     return out
 
 
-def has_runs(df: pd.DataFrame, artifact: Any, profile: str) -> bool:
-    """Whether ``df`` holds any run (finished or not) of a declared member of ``artifact``."""
-    return bool(df["config_hash"].isin(artifact.member_hashes(profile).keys()).any())
+def member_runs(df: pd.DataFrame, artifact: Any, profile: str) -> tuple[int, int]:
+    """(declared members of ``artifact`` with a run in ``df``, whatever its status; declared members)."""
+    members = artifact.member_hashes(profile)
+    return int(df.loc[df["config_hash"].isin(members.keys()), "config_hash"].nunique()), len(members)
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,19 @@ import types
 
 import matplotlib.pyplot as plt
 import pytest
-from test_analysis import D2RL, ENVS, MLP, SEEDS, STEPS, FakeArtifact, FakeProfile, hash_of, long_table, value
+from test_analysis import (
+    D2RL,
+    ENVS,
+    MLP,
+    SEEDS,
+    STEPS,
+    FakeArtifact,
+    FakeProfile,
+    FakeVariant,
+    hash_of,
+    long_table,
+    value,
+)
 
 from analysis import cli, figures, tables
 from analysis.select import select, unbuilt
@@ -48,7 +60,9 @@ def declared(monkeypatch):
     fig4 = FakeArtifact("figure4", "figure", claims=[7], profiles=profiles)
     fig4.member_hashes = lambda p: {f"other|{k}": v for k, v in FakeArtifact(
         "x", "figure", profiles=profiles).member_hashes(p).items()}
-    arts = {"figure3": FakeArtifact("figure3", "figure", profiles=profiles), "figure4": fig4,
+    extra = FakeVariant("SAC-ResNet", "sac", "states", "resnet", 4, "resnet", 4)
+    fig6a = FakeArtifact("figure6a", "figure", claims=[7], variants=[MLP, D2RL, extra], profiles=profiles)
+    arts = {"figure3": FakeArtifact("figure3", "figure", profiles=profiles), "figure4": fig4, "figure6a": fig6a,
             "table9": FakeArtifact("table9", "table", claims=[3], profiles=profiles)}
     mod = types.ModuleType("d2rl.experiments")
     mod.load_all = lambda: arts
@@ -62,7 +76,8 @@ def test_main_job_leaves_committed_results_intact(tmp_path, declared, monkeypatc
     monkeypatch.chdir(tmp_path)
     committed = tmp_path / "results" / "quick"
     committed.mkdir(parents=True)
-    for name in ("figure4.png", "figure4.pdf", "CLAIMS.md", "missing.csv"):
+    kept = ("figure4.png", "figure4.pdf", "figure6a.png", "CLAIMS.md", "missing.csv")
+    for name in kept:
         (committed / name).write_text(f"committed {name}")
     old = long_table().assign(run=lambda d: "old-" + d["run"], config_hash=lambda d: "other|" + d["config_hash"])
     old.to_csv(committed / "runs.csv", index=False)
@@ -71,13 +86,15 @@ def test_main_job_leaves_committed_results_intact(tmp_path, declared, monkeypatc
 
     assert cli.main(["all", "--tracking-uri", uri, "--reps", "100"]) == 0
     printed = capsys.readouterr().out
-    for name in ("figure4.png", "figure4.pdf", "CLAIMS.md", "missing.csv"):
+    for name in kept:
         assert (committed / name).read_text() == f"committed {name}", name
     assert (committed / "figure3.png").stat().st_size > 1000 and (committed / "table9.md").is_file()
     rel = committed.relative_to(tmp_path)
     assert f"wrote {rel / 'figure3.png'}" in printed and f"kept {rel / 'figure4'}.*" in printed
     assert f"no runs of figure4 in {uri}" in printed and f"kept {rel / 'CLAIMS.md'}" in printed
     assert f"into {committed.resolve()}" in printed
+    # figure6a shares two of its three variants with figure3: half its curves must not replace it
+    assert "runs of only 12 of 18 declared members of figure6a" in printed
     # runs.csv keeps the committed rows of runs the store does not hold, beside the store's own
     from analysis.load import read_runs_csv
 
