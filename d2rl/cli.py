@@ -36,6 +36,7 @@ def _hp_value(text: str) -> Any:
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """The flags of `run` (what to train, budget, tracking); `reproduce` takes its grid from experiment files."""
     from d2rl.nets import ARCHS
 
     g = p.add_argument_group("what to train")
@@ -76,6 +77,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(a: argparse.Namespace) -> RunConfig:
+    """The RunConfig the flags describe (not yet validated): --arch/--depth/--width set both networks."""
     family = a.env.split(":", 1)[0] if ":" in a.env else ""
     width = a.width or PAPER_WIDTH.get(family, 256)
     hp: dict[str, Any] = {}
@@ -107,6 +109,7 @@ def _explicit_zero(a: argparse.Namespace) -> None:
 
 
 def cmd_run(a: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """Validate everything, then train; exit 0 when every seed finished, 1 when one failed, 2 on bad input."""
     from d2rl.tracking import check_tracking_uri, default_tracking_uri
 
     try:
@@ -133,6 +136,7 @@ def cmd_run(a: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The `d2rl-sweep` command."""
     parser = argparse.ArgumentParser(prog="d2rl-sweep", description=__doc__)
     sub = parser.add_subparsers(dest="cmd", required=True)
     run = sub.add_parser("run", help="train one configuration, seeds packed in one process")

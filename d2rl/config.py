@@ -67,9 +67,11 @@ class RunConfig:
     # ---- derived -------------------------------------------------------------------------
     @property
     def hp_dict(self) -> dict[str, Any]:
+        """The hyperparameter overrides as a dict."""
         return dict(self.hp)
 
     def replace(self, **changes: Any) -> RunConfig:
+        """A copy with `changes`; `hp` may be a dict and `seeds` any sequence (stored sorted / as a tuple)."""
         if "hp" in changes and isinstance(changes["hp"], dict):
             changes["hp"] = tuple(sorted(changes["hp"].items()))
         if "seeds" in changes:
@@ -77,9 +79,11 @@ class RunConfig:
         return dataclasses.replace(self, **changes)
 
     def for_seed(self, seed: int) -> RunConfig:
+        """The same run for one seed: what a single MLflow run records."""
         return self.replace(seeds=(seed,))
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able settings (seeds a list, hp a dict), as logged and hashed."""
         d = dataclasses.asdict(self)
         d["seeds"] = list(self.seeds)
         d["hp"] = {k: v for k, v in self.hp}
@@ -87,6 +91,7 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunConfig:
+        """The inverse of `to_dict`; an unknown setting raises ConfigError naming the valid ones."""
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:
@@ -112,7 +117,7 @@ class RunConfig:
 
 @dataclass(frozen=True)
 class Budget:
-    """Helper for validating integer budgets with a uniform message."""
+    """An integer setting with a minimum: `check()` returns it or raises ConfigError naming it and its value."""
 
     name: str
     value: Any
@@ -158,6 +163,7 @@ class HParams:
 
     @classmethod
     def resolve(cls, overrides: dict[str, Any]):
+        """The dataclass with `overrides` applied; unknown names and values of the wrong type raise ConfigError."""
         names = [f.name for f in dataclasses.fields(cls)]
         unknown = sorted(set(overrides) - set(names))
         if unknown:

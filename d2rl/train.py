@@ -153,6 +153,7 @@ def run_params(m: Members) -> dict[str, Any]:
 
 # ---- checkpoints -------------------------------------------------------------------------------------
 def _atomic_save(obj: Any, path: Path) -> None:
+    """Write to a temporary file and rename it: a kill mid-write leaves the previous checkpoint intact."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     os.close(fd)
@@ -168,6 +169,7 @@ def _atomic_save(obj: Any, path: Path) -> None:
 
 
 def load_checkpoint(path: Path) -> dict:
+    """A checkpoint as saved (tensors and plain data only: `weights_only`, no pickled code)."""
     return torch.load(path, map_location="cpu", weights_only=True)
 
 
@@ -365,6 +367,7 @@ def evaluate_members(m: Members, p: Progress) -> tuple[np.ndarray, np.ndarray, d
 
 
 def log_eval(m: Members, p: Progress, sink: Sink, scores: tuple, bar: Any) -> None:
+    """Log each live member's evaluation and srank, then flush: the point is in the store before the checkpoint."""
     mean, sd, sr = scores
     for k in range(m.K):
         if k not in p.failed:
@@ -433,6 +436,7 @@ def _member_slice(sd: dict[str, torch.Tensor], k: int, K: int) -> dict[str, torc
 
 
 def _weights_finite(agent: Any, k: int) -> bool:
+    """No NaN or inf in member k's weights."""
     for mod in agent.modules().values():
         for t in _member_slice(mod.state_dict(), k, agent.K).values():
             if not torch.isfinite(t).all():

@@ -27,10 +27,12 @@ PIXEL_CAMERA = {"quadruped": 2}
 
 
 def default_pixel_repeat(env_id: str) -> int:
+    """The paper's action repeat for pixels on this task."""
     return PIXEL_REPEAT.get(env_id, 4)
 
 
 def dm_control_version() -> str:
+    """The installed dm-control version: part of a run's identity."""
     from importlib.metadata import version
 
     return version("dm-control")
@@ -130,6 +132,7 @@ class DMCEnv(gym.Env):
         return self._observe(self._env.reset()), {}
 
     def step(self, action):
+        """One agent decision: `action_repeat` control steps with summed reward; info says how many were taken."""
         a = np.clip(action, -1.0, 1.0)
         if not self._identity:
             a = a * self._scale + self._offset

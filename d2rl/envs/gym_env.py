@@ -56,6 +56,7 @@ class GymAdapter(gym.Wrapper):
         return np.asarray(obs, dtype=np.float32).ravel(), info
 
     def step(self, action):
+        """One agent decision: `action_repeat` steps with summed reward; info says how many were taken."""
         a = np.clip(action, -1.0, 1.0) * self._scale + self._offset
         total, n = 0.0, 0
         for _ in range(self._repeat):
