@@ -11,10 +11,8 @@ in a row, and counts at the lower of the two medians: the floor is a best case f
     python bench/bench_update.py --threads 1 2   # also compare intra-op thread counts
     python bench/bench_update.py --precision fp32 bf16
     python bench/bench_update.py --profile       # where one mlp-2 update spends its time (torch.profiler)
-    python bench/bench_update.py --glibc-default # without d2rl.runtime.keep_freed_memory (compare the faults)
 
-Training calls `d2rl.runtime.configure()`, which keeps freed memory in the heap; so does this script
-unless `--glibc-default`. The `faults` column is minor page faults per update.
+The `faults` column is minor page faults per update.
 """
 
 from __future__ import annotations
@@ -29,7 +27,6 @@ from collections import Counter
 import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 
-from d2rl import runtime
 from d2rl.agents import make
 from d2rl.config import RunConfig
 
@@ -175,9 +172,7 @@ def main() -> None:
     p.add_argument("--precision", nargs="+", default=["fp32"], choices=["fp32", "bf16"],
                    help="bf16: hidden layers in bfloat16; its floor uses bf16 matmul rates")
     p.add_argument("--profile", action="store_true", help="profile one mlp-2 update instead")
-    p.add_argument("--glibc-default", action="store_true", help="leave glibc's allocator thresholds as they are")
     a = p.parse_args()
-    kept = False if a.glibc_default else runtime.keep_freed_memory()
     if a.profile:
         torch.set_num_threads(a.threads[0])
         for precision in a.precision:
@@ -188,7 +183,7 @@ def main() -> None:
         torch.set_num_threads(threads)
         print(f"\nSAC update, HalfCheetah-v5 shapes (obs {OBS}, act {ACT}), width {a.width}, batch {a.batch}, "
               f"{precision}, {threads} intra-op thread(s), torch {torch.__version__}, "
-              f"load {os.getloadavg()[0]:.2f}, freed memory kept: {kept}")
+              f"load {os.getloadavg()[0]:.2f}")
         print(f"{'config':<14}{'GFLOP':>8}{'GFLOP/s':>9}{'floor ms':>10}{'update ms':>11}{'ratio':>7}{'matmuls':>9}"
               f"{'faults':>8}")
         rows = {}

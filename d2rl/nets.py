@@ -8,8 +8,6 @@ reaches every algorithm at once.
 Architectures (``../shared/specs/paper-matrix.md``):
 - ``mlp``    L hidden Linear+ReLU layers of width W, then a linear head.
 - ``d2rl``   like ``mlp``, but hidden layer k >= 2 sees ``concat(h_{k-1}, x)``; the head sees h_L.
-             Computed as ``h W_h + x W_x``, the concatenated weight's two row blocks: the same
-             function and the same parameter count as the paper's concatenation form.
 - ``resnet`` same widths as ``mlp``; layer k >= 2 adds its input: ``h_k = relu(W_k h + b_k) + h``.
 """
 
@@ -42,13 +40,10 @@ def _uniform(shape: tuple[int, ...], fan_in: int) -> nn.Parameter:
 class PackedLinear(nn.Module):
     """K independent affine maps: ``y[k] = x[k] @ weight[k] + bias[k]`` in one ``baddbmm``.
 
-    ``fan_in`` sets the init scale; D2RL passes the fan-in of the concatenated layer it is part of.
-    ``acc``, if given, replaces the bias and is accumulated into in place (D2RL's x-term: no new
-    tensor, no copy). ``low``, when an optimizer sets it, holds bfloat16 copies ``(weight, bias)`` that
-    the forward uses instead of the fp32 parameters.
+    ``fan_in`` sets the default init scale (D2RL passes the fan-in of the concatenated layer it is part of).
+    ``acc``, if given, replaces the bias and is accumulated into in place: D2RL's x-term, which saves a new
+    tensor per layer (the in-place accumulation in bench/README.md).
     """
-
-    low: tuple[Tensor, Tensor | None] | None = None
 
     def __init__(self, in_dim: int, out_dim: int, members: int, fan_in: int | None = None, bias: bool = True):
         super().__init__()
@@ -66,19 +61,25 @@ class PackedLinear(nn.Module):
         return layer
 
     def forward(self, x: Tensor, acc: Tensor | None = None) -> Tensor:
-        w, b = self.low if self.low is not None else (self.weight, self.bias)
-        if acc is not None:  # in-place ops skip autocast: match acc's dtype (a no-op for bf16 copies)
-            return acc.baddbmm_(x, w.to(acc.dtype))
-        return torch.bmm(x, w) if b is None else torch.baddbmm(b, x, w)
+        if acc is not None:  # in-place ops skip autocast: match acc's dtype
+            return acc.baddbmm_(x, self.weight.to(acc.dtype))
+        return torch.bmm(x, self.weight) if self.bias is None else torch.baddbmm(self.bias, x, self.weight)
+
+
+INITS = ("default", "xavier", "orthogonal")
+"""Initialisation schemes (`make_net(init=...)`): ``default`` is nn.Linear's U(+-1/sqrt(fan_in)) for weights
+and biases; ``xavier`` and ``orthogonal`` draw each layer's weight (D2RL: the concatenated ``[h; x]`` weight)
+with ``nn.init.xavier_uniform_`` / ``nn.init.orthogonal_`` and set biases to zero."""
 
 
 class Trunk(nn.Module):
     """Base: subclasses define ``features`` (penultimate activations h_L); the head is linear."""
 
     arch = "base"
-    version = 1
-    """Bump when a change alters what a trunk of this architecture computes (layers, initialisation): it is part of
-    a run's identity (d2rl.identity), so runs of the old definition are reported stale and rerun."""
+    version = 2
+    """Bump when a change alters what a trunk of this architecture computes or reports (layers, initialisation,
+    srank): it is part of a run's identity (d2rl.identity), so runs of the old definition are reported stale and
+    rerun. 2: weight srank from `hidden_weight`, init schemes."""
 
     def __init__(self, in_dim: int, out_dim: int, depth: int, width: int, members: int):
         super().__init__()
@@ -90,9 +91,38 @@ class Trunk(nn.Module):
     def features(self, x: Tensor) -> Tensor:  # [K, B, in] -> [K, B, width]
         raise NotImplementedError
 
-    def penultimate_weight(self, member: int) -> Tensor:
-        """Member's last hidden-layer weight in the paper's form (rows: that layer's inputs)."""
+    def paper_layers(self) -> list[list[PackedLinear]]:
+        """Each affine layer of the paper's form as its row blocks (D2RL: ``[W_h; W_x]``), the head last.
+
+        A layer's weight is ``cat([b.weight for b in blocks], rows)``; its bias is the one block bias."""
         raise NotImplementedError
+
+    def hidden_weight(self, member: int) -> Tensor:
+        """The width x width block of the last hidden layer's weight that acts on h_{L-1} (rows: h_{L-1}).
+
+        The same shape for every architecture, so weight srank compares like with like: D2RL's extra
+        x-rows are left out. At depth 1 there is no h_{L-1}; the first layer's weight is returned."""
+        layer = self.paper_layers()[-2]
+        return layer[0].weight[member]
+
+    def initialise(self, init: str) -> Trunk:
+        """Re-draw every layer (head included) with scheme ``init`` (see `INITS`), member by member."""
+        if init not in INITS:
+            raise ValueError(f"unknown init {init!r}; valid choices: {', '.join(INITS)}")
+        if init == "default":
+            return self
+        draw = nn.init.xavier_uniform_ if init == "xavier" else nn.init.orthogonal_
+        with torch.no_grad():
+            for blocks in self.paper_layers():
+                rows = [b.weight.shape[1] for b in blocks]
+                for k in range(self.members):
+                    w = draw(torch.empty(blocks[0].weight.shape[2], sum(rows)))  # torch's [out, in] layout
+                    for b, part in zip(blocks, w.T.split(rows)):
+                        b.weight[k] = part
+                for b in blocks:
+                    if b.bias is not None:
+                        b.bias.zero_()
+        return self
 
     def _packed(self, x: Tensor) -> tuple[Tensor, Callable[[Tensor], Tensor]]:
         """Bring x to [K, B, in]; return it with the function that restores the caller's shape."""
@@ -106,13 +136,8 @@ class Trunk(nn.Module):
     precision = "fp32"
     """Compute precision of the hidden layers (`set_precision`); parameters and the head stay fp32."""
 
-    def hidden_layers(self) -> list[PackedLinear]:
-        """Every layer but the head: the ones ``precision`` applies to."""
-        return [m for m in self.modules() if isinstance(m, PackedLinear) and m is not self.head]
-
     def _features(self, x: Tensor) -> Tensor:
-        """h_L in the trunk's precision. bf16 runs under autocast, which leaves layers with bf16 ``low``
-        copies as they are and casts fp32 weights (CURL's, which keep torch's Adam) at every call."""
+        """h_L in the trunk's precision (bf16: under autocast)."""
         if self.precision != "bf16":
             return self.features(x)
         with torch.autocast(x.device.type, dtype=torch.bfloat16):
@@ -139,8 +164,8 @@ class MLP(Trunk):
             x = torch.relu_(layer(x))  # in place: the affine map's backward does not need its output
         return x
 
-    def penultimate_weight(self, member: int) -> Tensor:
-        return self.layers[-1].weight[member]
+    def paper_layers(self) -> list[list[PackedLinear]]:
+        return [[layer] for layer in self.layers] + [[self.head]]
 
 
 @register("d2rl")
@@ -148,10 +173,8 @@ class D2RL(Trunk):
     """Dense input connections (Sinha et al. 2020, Sec. 4.2 and the appendix listing).
 
     Hidden layer k >= 2 is the paper's ``relu(W_k [h; x] + b_k)`` with ``W_k`` kept as its two row
-    blocks: ``relu(h W_h + (x W_x + b))``. That is the same function and parameter count without the
-    concatenation, and the x-term is the accumulator the h-product adds into (one ``baddbmm`` each).
-    One product for the x-terms of all layers, split afterwards, measured slower: the split's strided
-    copies and its backward's concatenation cost more than the separate skinny products.
+    blocks, ``relu(h W_h + (x W_x + b))``: the same function and parameter count, with the x-term as the
+    accumulator the h-product adds into in place (one ``baddbmm_`` per layer; bench/README.md).
     """
 
     def __init__(self, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1):
@@ -159,8 +182,7 @@ class D2RL(Trunk):
         self.first = PackedLinear(in_dim, width, members)
         fan_in = width + in_dim  # fan-in of the concatenated layer [h; x]
         n = depth - 1
-        # drawn in this order and these shapes (all x-rows, their biases, then the h-rows) so that a seed
-        # gives the same initial network as before the x-rows were split per layer
+        # the default init draws all x-rows, their biases, then the h-rows: the order the golden curves pin
         w_x, b_x = _uniform((members, in_dim, n * width), fan_in), _uniform((members, 1, n * width), fan_in)
         w_h = [_uniform((members, width, width), fan_in) for _ in range(n)]
         cols = [slice(j * width, (j + 1) * width) for j in range(n)]
@@ -173,15 +195,12 @@ class D2RL(Trunk):
             h = torch.relu_(hidden(h, acc=skip(x)))  # relu(h W_h + x W_x + b)
         return h
 
+    def paper_layers(self) -> list[list[PackedLinear]]:
+        return [[self.first], *([h, s] for h, s in zip(self.hidden, self.skip)), [self.head]]
+
     def layer_weight(self, layer: int, member: int) -> Tensor:
         """Weight of hidden layer ``layer`` (2..L) in concatenation form: rows ``[h; x]``."""
-        j = layer - 2
-        return torch.cat([self.hidden[j].weight[member], self.skip[j].weight[member]], dim=0)
-
-    def penultimate_weight(self, member: int) -> Tensor:
-        if self.depth == 1:
-            return self.first.weight[member]
-        return self.layer_weight(self.depth, member)
+        return torch.cat([b.weight[member] for b in self.paper_layers()[layer - 1]], dim=0)
 
 
 @register("resnet")
@@ -199,8 +218,8 @@ class ResNet(Trunk):
             h = torch.relu_(layer(h)) + h
         return h
 
-    def penultimate_weight(self, member: int) -> Tensor:
-        return self.layers[-1].weight[member]
+    def paper_layers(self) -> list[list[PackedLinear]]:
+        return [[layer] for layer in self.layers] + [[self.head]]
 
 
 PRECISIONS = ("fp32", "bf16")
@@ -209,11 +228,9 @@ PRECISIONS = ("fp32", "bf16")
 def set_precision(module: nn.Module, precision: str) -> nn.Module:
     """Run the hidden layers of every trunk in ``module`` in ``precision``.
 
-    ``bf16``: the hidden layers compute in bfloat16 (AMX / tensor-core matmuls, several times the fp32
-    rate on CPUs that have them), with bf16 copies of their weights that the agent's optimizer
-    refreshes once per step (``FlatParams``), or under autocast where no such copies exist (CURL);
-    parameters, optimiser state, the output head and every loss stay fp32, so Q values and
-    log-probabilities keep full precision. ``fp32``: plain float32.
+    ``bf16``: hidden layers under bfloat16 autocast (AMX / tensor-core matmuls, several times the fp32 rate
+    where they exist); parameters, optimiser state, the output head and every loss stay fp32, so Q values
+    and log-probabilities keep full precision. ``fp32``: plain float32.
     """
     if precision not in PRECISIONS:
         raise ValueError(f"unknown precision {precision!r}; valid choices: {', '.join(PRECISIONS)}")
@@ -223,11 +240,14 @@ def set_precision(module: nn.Module, precision: str) -> nn.Module:
     return module
 
 
-def make_net(arch: str, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1) -> Trunk:
-    """Build a registered trunk; unknown names fail with the valid choices."""
+def make_net(arch: str, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1,
+             init: str = "default") -> Trunk:
+    """Build a registered trunk initialised with scheme ``init`` (`INITS`); unknown names fail with the choices."""
     if arch not in ARCHS:
         raise ValueError(f"unknown arch {arch!r}; valid choices: {', '.join(sorted(ARCHS))}")
-    return ARCHS[arch](in_dim, out_dim, depth, width, members)
+    if init not in INITS:
+        raise ValueError(f"unknown init {init!r}; valid choices: {', '.join(INITS)}")
+    return ARCHS[arch](in_dim, out_dim, depth, width, members).initialise(init)
 
 
 def seeded_members(build: Callable[[int], nn.Module], seeds: list[int], salt: int) -> nn.Module:

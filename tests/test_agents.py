@@ -60,7 +60,7 @@ def test_members_are_independent_streams():
 @pytest.mark.parametrize("precision", ["fp32", "bf16"])
 @pytest.mark.parametrize("algo", ["sac", "td3"])
 def test_state_dict_round_trip_is_plain_tensors(algo, precision, tmp_path):
-    """A restored agent continues exactly (in bf16 too: its bf16 weight copies are rebuilt from the fp32 ones)."""
+    """A restored agent continues exactly, in bf16 too."""
     cfg = RunConfig(algo=algo, seeds=(0, 1), policy_width=8, q_width=8, hp=(("precision", precision),))
     a = make(cfg, (OBS,), ACT)
     a.update(batch(2))
@@ -104,59 +104,91 @@ def test_sac_log_std_is_clamped():
     assert torch.isfinite(logp).all() and (LOG_STD_MIN, LOG_STD_MAX) == (-5.0, 2.0)
 
 
-def test_flat_adam_matches_torch_adam_over_separate_tensors():
-    from d2rl.agents.common import FlatAdam
+@pytest.mark.parametrize("algo", ["sac", "td3", "ddpg", "curl"])
+def test_optimisers_hold_the_modules_parameters_after_load_and_to(algo):
+    """Hazard of plain torch.optim.Adam: a module whose parameters are replaced (``load_state_dict(assign=True)``,
+    a ``.to()`` that copies) silently detaches from its optimiser. The agents load in place and stay attached."""
+    from test_curl import curl_cfg
 
-    torch.manual_seed(0)
-    ref = [torch.randn(3, 4, requires_grad=True), torch.randn(5, requires_grad=True)]
-    mine = [t.detach().clone().requires_grad_(True) for t in ref]
-    ref_opt = torch.optim.Adam(ref, lr=1e-2, fused=True)
-    opt = FlatAdam(mine, lr=1e-2)
-    assert all(p.data.data_ptr() != q.data_ptr() for p, q in zip(mine, ref))
-    for _ in range(4):
-        x = torch.randn(4)
-        for ps, o in ((ref, ref_opt), (mine, opt)):
-            o.zero_grad()
-            ((ps[0] @ x).pow(2).sum() + ps[1].sin().sum()).backward()
-            o.step()
-        for p, q in zip(mine, ref):
-            torch.testing.assert_close(p, q, rtol=1e-6, atol=1e-7)
-    # every parameter is a view into the flat buffer, and stays one after steps; the gradient buffer
-    # holds the last gradients, in order
-    flat = opt.flat.data
-    assert mine[0].data_ptr() == flat.data_ptr() and mine[1].data_ptr() == flat[12:].data_ptr()
-    torch.testing.assert_close(opt.flat.grad, torch.cat([p.grad.reshape(-1) for p in mine]), rtol=0, atol=0)
-    opt.zero_grad()
-    assert all(p.grad is None for p in mine)
+    cfg = curl_cfg(conv_filters=4) if algo == "curl" else RunConfig(algo=algo, seeds=(0,), policy_width=8, q_width=8)
+    obs = (9, 100, 100) if algo == "curl" else (OBS,)
+    a = make(cfg, obs, ACT)
+    b = make(cfg, obs, ACT)
+    b.load_state_dict(a.state_dict())
+    for agent in (a, b):
+        for m in agent.modules().values():
+            m.to(agent.device)  # same device: a no-op that keeps the Parameter objects
+        held = {id(p) for name, o in vars(agent).items() if name.endswith("_opt") and o is not None
+                for g in o.param_groups for p in g["params"]}
+        trained = {name: m for name, m in agent.modules().items() if not name.endswith("_target")}
+        for name, m in trained.items():
+            assert all(id(p) in held for p in m.parameters()), f"{algo}: {name} detached from its optimiser"
 
 
-def test_bf16_copies_follow_the_fp32_weights():
-    """bf16 trunks compute with bfloat16 copies refreshed after each step; the fp32 weights stay the master."""
-    cfg = RunConfig(algo="sac", seeds=(0, 1), policy_width=16, q_width=16, q_arch="d2rl", q_depth=3,
-                    hp=(("precision", "bf16"),))
-    a = make(cfg, (OBS,), ACT)
-    layers = [m for m in a.q.modules() if getattr(m, "low", None) is not None]
-    assert len(layers) == 5 and a.q.net.head.low is None  # first, 2 hidden, 2 skip; not the head
-    a.update(batch(2))
-    for net in (a.actor, a.q, a.q_target):
-        for layer in (m for m in net.modules() if getattr(m, "low", None) is not None):
-            assert layer.weight.dtype == torch.float32 and layer.low[0].dtype == torch.bfloat16
-            torch.testing.assert_close(layer.low[0], layer.weight.detach().bfloat16(), rtol=0, atol=0)
-    # gradients reached the fp32 master through the copies
-    assert float(a.q_opt.flat.grad.abs().sum()) > 0
-    copies = [t for t in a.q_opt.flat.leaves if t.dtype == torch.bfloat16]
-    assert len(copies) == 8 and all(c.grad is not None and c.grad.dtype == torch.bfloat16 for c in copies)
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_policy_backward_reaches_every_policy_parameter(algo):
+    """Hazard of ``backward(inputs=...)``: a parameter left out of ``inputs`` silently gets no gradient."""
+    a = make(RunConfig(algo=algo, seeds=(0,), policy_arch="d2rl", policy_depth=3, policy_width=8, q_width=8),
+             (OBS,), ACT)
+    for _ in range(2):  # TD3 updates its actor every second update
+        a.update(batch(1))
+    for name, p in a.actor.named_parameters():
+        assert p.grad is not None and float(p.grad.abs().sum()) > 0, name
+    if algo == "sac":
+        assert a.log_alpha.grad is not None and float(a.log_alpha.grad.abs().sum()) > 0
 
 
 def test_sac_policy_step_leaves_the_critic_gradients_alone():
     """The actor's backward runs through Q but must not compute (or add to) Q's weight gradients."""
     cfg = RunConfig(algo="sac", seeds=(0,), policy_width=8, q_width=8)
     a = make(cfg, (OBS,), ACT)
-    b = batch(1)
     grads = []
     step = a.q_opt.step
-    a.q_opt.step = lambda: (step(), grads.append(a.q_opt.flat.grad.clone()))
-    a.update(b)
-    assert float(grads[0].abs().sum()) > 0
-    torch.testing.assert_close(a.q_opt.flat.grad, grads[0], rtol=0, atol=0)
-    assert float(a.pi_opt.flat.grad.abs().sum()) > 0 and float(a.log_alpha.grad.abs().sum()) > 0
+    a.q_opt.step = lambda: (step(), grads.append([p.grad.clone() for p in a.q.parameters()]))
+    a.update(batch(1))
+    assert sum(float(g.abs().sum()) for g in grads[0]) > 0
+    for p, g in zip(a.q.parameters(), grads[0]):
+        torch.testing.assert_close(p.grad, g, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "curl"])
+def test_init_is_the_reference_codes(algo):
+    """SAC: Xavier-uniform (pranz24); CURL: orthogonal (CURL's weight_init); TD3: nn.Linear's default (sfujim).
+    Checked on every layer of every trunk member: zero biases, Xavier's bound, orthonormal rows."""
+    import math
+
+    from test_curl import curl_cfg
+
+    if algo == "curl":
+        cfg, obs = curl_cfg(conv_filters=4), (9, 100, 100)
+    else:
+        cfg, obs = RunConfig(algo=algo, seeds=(0, 1), policy_arch="d2rl", policy_depth=3, q_arch="resnet",
+                             q_depth=2, policy_width=16, q_width=24), (OBS,)
+    a = make(cfg, obs, ACT)
+    assert a.hp.init == {"sac": "xavier", "td3": "default", "curl": "orthogonal"}[algo]
+    for trunk in (a.actor.net, a.q.net):
+        for blocks in trunk.paper_layers():
+            for k in range(trunk.members):
+                w = torch.cat([b.weight[k] for b in blocks]).T.detach()  # torch's [out, in]
+                bias = next(b.bias for b in blocks if b.bias is not None)[k].detach()
+                fan_out, fan_in = w.shape
+                if algo == "td3":
+                    bound = 1 / math.sqrt(fan_in)
+                    assert float(w.abs().max()) <= bound and float(bias.abs().max()) <= bound
+                    assert float(w.abs().max()) > 0.8 * bound and float(bias.abs().sum()) > 0
+                    continue
+                assert float(bias.abs().max()) == 0
+                if algo == "sac":
+                    bound = math.sqrt(6 / (fan_in + fan_out))
+                    assert 0.8 * bound < float(w.abs().max()) <= bound
+                else:
+                    small = min(w.shape)
+                    gram = w @ w.T if fan_out <= fan_in else w.T @ w
+                    torch.testing.assert_close(gram, torch.eye(small), rtol=0, atol=1e-5)
+
+
+def test_unknown_init_is_a_config_error():
+    from d2rl.config import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown init 'he'; valid choices: default, xavier, orthogonal"):
+        make(RunConfig(algo="sac", hp=(("init", "he"),)), (OBS,), ACT)

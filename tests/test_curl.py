@@ -185,8 +185,9 @@ def test_frame_replay_bytes_and_checkpoint(tmp_path):
 
 
 # ---- packed seeds ----------------------------------------------------------------------------------
-def test_packed_update_equals_single_member_updates():
-    hp = {"conv_filters": 8}
+@pytest.mark.parametrize("init", ["default", "orthogonal"])
+def test_packed_update_equals_single_member_updates(init):
+    hp = {"conv_filters": 8, "init": init}
     packed = CURL(curl_cfg((0, 1), **hp), OBS, act_dim=2)
     singles = [CURL(curl_cfg((s,), **hp), OBS, act_dim=2) for s in (0, 1)]
     for name, mod in packed.modules().items():  # initialisation: member k starts as seed k alone
@@ -202,12 +203,15 @@ def test_packed_update_equals_single_member_updates():
     outs = [a.update(b) for a, b in zip(singles, batches)]
     for name in ("loss/q", "loss/policy", "loss/curl"):
         torch.testing.assert_close(out[name], torch.cat([o[name] for o in outs]), atol=1e-5, rtol=1e-5)
+    # A packed bmm rounds member k's gradients differently from one member's (~1e-8); Adam's first step
+    # (about lr * sign(g)) can turn that into up to lr where a gradient is near zero: a few such elements.
     for name, mod in packed.modules().items():
         for p_name, p in mod.state_dict().items():
             for k, single in enumerate(singles):
                 q = single.modules()[name].state_dict()[p_name]
-                torch.testing.assert_close(p[k * q.shape[0] : (k + 1) * q.shape[0]], q, atol=1e-5, rtol=0,
-                                           msg=lambda m, n=f"{name}.{p_name}": f"{n}: {m}")
+                diff = (p[k * q.shape[0] : (k + 1) * q.shape[0]] - q).abs()
+                assert float(diff.max()) <= packed.hp.lr_q, f"{name}.{p_name}"
+                assert float((diff > 1e-5).float().mean()) < 0.01, f"{name}.{p_name}"
     obs = torch.randint(0, 256, (2, *OBS), dtype=torch.uint8)
     torch.testing.assert_close(packed.act(obs, explore=False),
                                torch.cat([a.act(obs[k : k + 1], explore=False) for k, a in enumerate(singles)]),
@@ -233,14 +237,37 @@ def test_curl_d2rl_smoke_run(tmp_path):
     from d2rl.train import train
 
     # the brief's tiny budget; 8 conv filters instead of 32 keep it to seconds on a shared CPU
-    cfg = curl_cfg(conv_filters=8).replace(steps=400, eval_every=200, eval_episodes=1, srank_samples=64)
+    cfg = curl_cfg(conv_filters=8, start_steps=10).replace(steps=400, eval_every=200, eval_episodes=1,
+                                                           srank_samples=64)
     sink = MemorySink()
     out = train(cfg, sink, ckpt_dir=tmp_path, progress=False)
     assert out[0]["status"] == "FINISHED" and np.isfinite(out[0]["final_return"])
     assert (tmp_path / "checkpoint.pt").exists()
     logged = {name for rows in sink.metrics.values() for name, _, _ in rows}
     assert {"eval/return", "loss/curl", "loss/q", "loss/policy", "srank/q_features"} <= logged
-    # budgets count env steps: 400 steps at repeat 8 are 50 decisions, updates after step 100
+    # budgets count env steps: 400 steps at repeat 8 are 50 decisions, updates after 10 decisions
     assert sink.params["env.env_action_repeat"] == 8 and [s for s, _ in sink.curve(0)] == [200, 400]
     assert sink.params["env.env_render_quality"] == "fast"  # the render quality is recorded in every run
     assert sink.status[0][0] == "FINISHED"
+
+
+def test_curl_start_counts_agent_decisions(monkeypatch):
+    """CURL's init_steps counts agent decisions (train.py steps once per decision): with action repeat 8,
+    5 start decisions are 40 environment steps of random actions, and updates begin after them."""
+    from d2rl import agents
+    from d2rl.agents.sac import SACParams
+    from d2rl.tracking import MemorySink
+    from d2rl.train import train
+
+    assert CURL.Params.start_unit == "decisions" and CURL.Params().start_steps == 1000
+    assert agents.start_env_steps(CURL.Params(start_steps=5), 8) == 40
+    assert agents.start_env_steps(SACParams(start_steps=5), 8) == 5  # the others count environment steps
+    acted, updated = [], []
+    act, update = CURL.act, CURL.update
+    monkeypatch.setattr(CURL, "act", lambda self, obs, explore: (acted.append(explore), act(self, obs, explore))[1])
+    monkeypatch.setattr(CURL, "update", lambda self, b: (updated.append(1), update(self, b))[1])
+    cfg = curl_cfg(conv_filters=4, start_steps=5, batch_size=4).replace(steps=80, eval_every=80, eval_episodes=1,
+                                                                        srank_samples=8)
+    train(cfg, MemorySink(), progress=False)
+    # 10 decisions: 5 random, then 5 by the policy; an update after each of those 5
+    assert acted.count(True) == 5 and len(updated) == 5

@@ -148,3 +148,56 @@ def test_d2rl_init_draws_all_x_rows_as_one_block():
         torch.testing.assert_close(net.skip[j].weight, w_x[..., j * W : (j + 1) * W], rtol=0, atol=0)
         torch.testing.assert_close(net.skip[j].bias, b_x[..., j * W : (j + 1) * W], rtol=0, atol=0)
         torch.testing.assert_close(net.hidden[j].weight, w_h[j], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("init", ["default", "xavier"])
+def test_untrained_weight_srank_is_equal_across_architectures(init):
+    """`hidden_weight` is the width x width block acting on h_{L-1} for every architecture, so untrained
+    networks have equal weight srank in expectation; D2RL's full (width + in) x width matrix does not."""
+    from d2rl.nets import INITS
+
+    assert init in INITS
+    mean = {}
+    for arch in ("mlp", "d2rl", "resnet"):
+        ranks, full = [], []
+        for seed in range(4):
+            torch.manual_seed(seed)
+            net = make_net(arch, 23, 1, 4, 256, init=init)
+            assert net.hidden_weight(0).shape == (256, 256)
+            ranks.append(srank_of(net.hidden_weight(0)))
+            full.append(srank_of(net.layer_weight(4, 0) if arch == "d2rl" else net.hidden_weight(0)))
+        mean[arch] = (sum(ranks) / len(ranks), sum(full) / len(full))
+    assert max(m for m, _ in mean.values()) - min(m for m, _ in mean.values()) <= 1.0, mean
+    assert mean["d2rl"][1] - mean["mlp"][1] > 4.0, mean  # the old full-matrix measure favours D2RL by shape
+
+
+def test_hidden_weight_is_the_block_acting_on_the_previous_hidden_layer():
+    torch.manual_seed(0)
+    d2rl = make_net("d2rl", IN, OUT, 3, W)
+    assert torch.equal(d2rl.hidden_weight(0), d2rl.layer_weight(3, 0)[:W])  # the h-rows of [h; x]
+    mlp = make_net("mlp", IN, OUT, 3, W)
+    assert torch.equal(mlp.hidden_weight(0), mlp.layers[-1].weight[0])
+    assert make_net("resnet", IN, OUT, 1, W).hidden_weight(0).shape == (IN, W)  # depth 1: the first layer
+
+
+@pytest.mark.parametrize("arch", sorted(ARCHS))
+@pytest.mark.parametrize("init", ["xavier", "orthogonal"])
+def test_init_schemes_draw_each_paper_layer_per_member(arch, init):
+    """Each member's layer (D2RL: the whole [h; x] weight) is drawn as one matrix; biases are zero."""
+    import math
+
+    net = make_net(arch, IN, OUT, 3, W, members=2, init=init)
+    with torch.no_grad():
+        for blocks in net.paper_layers():
+            for k in range(2):
+                w = torch.cat([b.weight[k] for b in blocks]).T  # [out, in]
+                if init == "xavier":
+                    assert float(w.abs().max()) <= math.sqrt(6 / sum(w.shape))
+                else:
+                    small = min(w.shape)
+                    gram = w @ w.T if w.shape[0] <= w.shape[1] else w.T @ w
+                    torch.testing.assert_close(gram, torch.eye(small), rtol=0, atol=1e-5)
+            assert all(float(b.bias.abs().max()) == 0 for b in blocks if b.bias is not None)
+        assert not torch.equal(net.head.weight[0], net.head.weight[1])
+    with pytest.raises(ValueError, match="unknown init 'he'; valid choices: default, xavier, orthogonal"):
+        make_net(arch, IN, OUT, 2, W, init="he")

@@ -34,3 +34,9 @@ def make(cfg: RunConfig, obs_shape: tuple[int, ...], act_dim: int) -> Any:
     cls = agent_class(cfg.algo)
     obs = obs_shape if cfg.obs == "pixels" else obs_shape[0]
     return cls(cfg, obs, act_dim)
+
+
+def start_env_steps(hp: HParams, repeat: int) -> int:
+    """The random start of ``hp`` in environment steps: CURL counts ``start_steps`` in agent decisions
+    (``start_unit = "decisions"``, as CURL's init_steps), the others in environment steps."""
+    return hp.start_steps * repeat if getattr(hp, "start_unit", "env steps") == "decisions" else hp.start_steps

@@ -23,17 +23,16 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from d2rl.agents.common import EnsembleQ, MemberNoise, adam, frozen, polyak, trunk_sranks
+from d2rl.agents.common import EnsembleQ, GaussianActor, MemberNoise, adam, check_init, polyak, trunk_sranks
 from d2rl.augment import center_crop, member_generators, random_crop
 from d2rl.config import HParams, RunConfig
-from d2rl.nets import PackedLinear, make_net, seeded_members, set_precision
-
-_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+from d2rl.nets import PackedLinear, seeded_members, set_precision
 
 
 @dataclass(frozen=True)
@@ -73,7 +72,11 @@ class CURLParams(HParams):
     buffer_size: int = 100_000
     """Replay capacity per member, in transitions (paper table: 100000)."""
     start_steps: int = 1_000
-    """Uniform-random steps before the policy acts (paper table: initial steps 1000)."""
+    """Uniform-random agent decisions before the policy acts, counted in decisions as CURL's init_steps
+    (paper table: initial steps 1000; train.py counts them per agent step, so 1000 decisions are 1000 x
+    action repeat environment steps)."""
+    start_unit: ClassVar[str] = "decisions"
+    """The unit of ``start_steps`` (the training loop converts with the action repeat; others count env steps)."""
     update_during_start: bool = False
     """Whether to update during the start steps (CURL train.py: updates begin at init_steps)."""
     updates_per_step: int = 1
@@ -91,9 +94,15 @@ class CURLParams(HParams):
     encoder_double_step: bool = True
     """CURL steps the encoder twice after the contrastive loss (encoder_optimizer and cpc_optimizer,
     two Adam states); True reproduces that, False keeps only the optimizer over encoder and W."""
+    init: str = "orthogonal"
+    """Initialisation of the actor and critic trunks: orthogonal weights, zero biases, as CURL's ``weight_init``
+    (curl_sac.py). One of d2rl.nets.INITS; the encoder keeps CURL's own init in any case."""
     precision: str = "fp32"
     """Convolutions and hidden layers: `fp32` (the paper's) or `bf16` autocast (AMX CPUs and GPUs run them
     several times faster; weights, heads, losses and Adam stay fp32). A compute choice of ours."""
+
+    def __post_init__(self) -> None:
+        check_init(self.init)
 
 
 def _delta_orthogonal(w: Tensor) -> None:
@@ -175,29 +184,16 @@ class PixelEncoder(nn.Module):
         return self.head(self.conv(x))
 
 
-class CURLActor(nn.Module):
-    """Actor head on (detached) conv features, then a tanh-squashed Gaussian from a ``make_net`` trunk."""
+class CURLActor(GaussianActor):
+    """CURL's actor: its own latent head on the (detached) conv features, then the squashed Gaussian of SAC
+    with the log-std squashed into [min, max] by tanh as CURL does."""
 
     def __init__(self, arch: str, conv_dim: int, latent: int, act_dim: int, depth: int, width: int,
                  members: int, hp: CURLParams):
-        super().__init__()
-        self.head = LatentHead(conv_dim, latent, members, hp.encoder_tanh)
-        self.net = make_net(arch, latent, 2 * act_dim, depth, width, members)
-        self.log_std_min, self.log_std_max = hp.log_std_min, hp.log_std_max
-
-    def forward(self, z: Tensor) -> Tensor:
-        """Deterministic action (the squashed mean), for evaluation."""
-        mean, _ = self.net(z).chunk(2, dim=-1)
-        return torch.tanh(mean)
-
-    def sample(self, z: Tensor, noise: Tensor) -> tuple[Tensor, Tensor]:
-        """Reparameterised action and log-probability; log-std squashed into [min, max] as CURL does."""
-        mean, log_std = self.net(z).chunk(2, dim=-1)
-        log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (torch.tanh(log_std) + 1.0)
-        u = mean + log_std.exp() * noise
-        log_prob = (-0.5 * noise.pow(2) - log_std - _HALF_LOG_2PI).sum(-1)
-        log_prob = log_prob - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
-        return torch.tanh(u), log_prob
+        head = LatentHead(conv_dim, latent, members, hp.encoder_tanh)  # drawn before the trunk, as always
+        super().__init__(arch, latent, act_dim, depth, width, members, hp.init, (hp.log_std_min, hp.log_std_max),
+                         tanh_log_std=True)
+        self.head = head
 
 
 class Bilinear(nn.Module):
@@ -235,7 +231,7 @@ class CURL:
             self.seeds, salt=1,
         ).to(self.device)
         self.q = seeded_members(
-            lambda m: EnsembleQ(cfg.q_arch, hp.latent_dim + act_dim, cfg.q_depth, cfg.q_width, m, n=2),
+            lambda m: EnsembleQ(cfg.q_arch, hp.latent_dim + act_dim, cfg.q_depth, cfg.q_width, m, n=2, init=hp.init),
             self.seeds, salt=2,
         ).to(self.device)
         self.curl = seeded_members(lambda m: Bilinear(hp.latent_dim, m), self.seeds, salt=4).to(self.device)
@@ -294,7 +290,7 @@ class CURL:
             target = b["rew"] + hp.gamma * (1.0 - b["done"]) * (q_next - alpha[:, None] * next_logp)
         q = self.q(self.encoder(obs), b["act"])
         q_loss = (q - target.unsqueeze(1)).pow(2).mean(-1).sum(-1)  # per member: MSE(Q1) + MSE(Q2)
-        self.q_opt.zero_grad(set_to_none=True)
+        self.q_opt.zero_grad()
         q_loss.sum().backward()
         self.q_opt.step()
 
@@ -307,16 +303,15 @@ class CURL:
             h_d = h.detach()
             with torch.no_grad():
                 z_q = self.encoder.head(h_d)
-            with frozen(self.q):
-                act, logp = self.actor.sample(self.actor.head(h_d), eps[:, 1])
-                q_pi = self.q(z_q, act).min(dim=1).values
-                pi_loss = (alpha[:, None] * logp - q_pi).mean(-1)
-                self.pi_opt.zero_grad(set_to_none=True)
-                pi_loss.sum().backward()
-                self.pi_opt.step()
+            act, logp = self.actor.sample(self.actor.head(h_d), eps[:, 1])
+            q_pi = self.q(z_q, act).min(dim=1).values
+            pi_loss = (alpha[:, None] * logp - q_pi).mean(-1)
+            self.pi_opt.zero_grad()
+            pi_loss.sum().backward(inputs=list(self.actor.parameters()))  # Q only scores: no weight gradients
+            self.pi_opt.step()
             # CURL: alpha * (-log pi - target entropy), gradient through alpha (not log alpha)
             alpha_loss = (self.log_alpha.exp()[:, None] * (-logp.detach() - self.target_entropy)).mean(-1)
-            self.alpha_opt.zero_grad(set_to_none=True)
+            self.alpha_opt.zero_grad()
             alpha_loss.sum().backward()
             self.alpha_opt.step()
             self._last_actor = {"loss/policy": pi_loss.detach(), "loss/alpha": alpha_loss.detach(),
@@ -334,7 +329,7 @@ class CURL:
         labels = torch.arange(n_batch, device=self.device).repeat(K)
         curl_loss = F.cross_entropy(logits.reshape(K * n_batch, n_batch), labels, reduction="none")
         curl_loss = curl_loss.view(K, n_batch).mean(-1)
-        self.cpc_opt.zero_grad(set_to_none=True)
+        self.cpc_opt.zero_grad()
         curl_loss.sum().backward()
         if self.enc_opt is not None:
             self.enc_opt.step()

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from d2rl.agents.common import EnsembleQ, FlatAdam, FlatParams, GaussianActor, MemberNoise, bf16_layers, trunk_sranks
+from d2rl.agents.common import EnsembleQ, GaussianActor, MemberNoise, adam, check_init, polyak, trunk_sranks
 from d2rl.config import HParams, RunConfig
 from d2rl.nets import seeded_members, set_precision
 
@@ -44,10 +44,15 @@ class SACParams(HParams):
     """Gradient updates per environment step (pranz24: 1)."""
     update_during_start: bool = True
     """Update during the random start steps once the replay holds a batch (pranz24 does)."""
+    init: str = "xavier"
+    """Initialisation of the policy and Q trunks: Xavier-uniform weights, zero biases, as pranz24's and the D2RL
+    authors' sac/model.py (``weights_init_``). One of d2rl.nets.INITS."""
     precision: str = "fp32"
-    """Hidden-layer matmuls: `fp32` (the paper's), or `bf16` (faster on AMX CPUs and GPUs; bf16 weight
-    copies refreshed once per step, while the weights Adam updates, heads and losses stay fp32). A compute
-    choice of ours, not the paper's."""
+    """Hidden-layer matmuls: `fp32` (the paper's), or `bf16` autocast (faster on AMX CPUs and GPUs; weights,
+    heads, losses and Adam stay fp32). A compute choice of ours, not the paper's."""
+
+    def __post_init__(self) -> None:
+        check_init(self.init)
 
 
 class SAC:
@@ -60,12 +65,13 @@ class SAC:
         self.seeds = list(cfg.seeds)
         self.K, self.act_dim = len(self.seeds), act_dim
         self.device = torch.device(cfg.device)
+        init = self.hp.init
         self.actor = seeded_members(
-            lambda m: GaussianActor(cfg.policy_arch, obs_dim, act_dim, cfg.policy_depth, cfg.policy_width, m),
+            lambda m: GaussianActor(cfg.policy_arch, obs_dim, act_dim, cfg.policy_depth, cfg.policy_width, m, init),
             self.seeds, salt=1,
         ).to(self.device)
         self.q = seeded_members(
-            lambda m: EnsembleQ(cfg.q_arch, obs_dim + act_dim, cfg.q_depth, cfg.q_width, m, n=2),
+            lambda m: EnsembleQ(cfg.q_arch, obs_dim + act_dim, cfg.q_depth, cfg.q_width, m, n=2, init=init),
             self.seeds, salt=2,
         ).to(self.device)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
@@ -73,10 +79,9 @@ class SAC:
         self.target_entropy = -self.hp.target_entropy_scale * act_dim
         for net in (self.actor, self.q, self.q_target):  # targets too: they compute the TD target
             set_precision(net, self.hp.precision)
-        self.pi_opt = FlatAdam(self.actor.parameters(), self.hp.lr_policy, low=bf16_layers(self.actor))
-        self.q_opt = FlatAdam(self.q.parameters(), self.hp.lr_q, low=bf16_layers(self.q))
-        self.alpha_opt = FlatAdam([self.log_alpha], self.hp.lr_alpha)
-        self.q_target_flat = FlatParams(self.q_target.parameters(), bf16_layers(self.q_target), grads=False)
+        self.pi_opt = adam(self.actor.parameters(), self.hp.lr_policy)
+        self.q_opt = adam(self.q.parameters(), self.hp.lr_q)
+        self.alpha_opt = adam([self.log_alpha], self.hp.lr_alpha)
         self.noise = MemberNoise(self.seeds)
 
     @torch.no_grad()
@@ -115,13 +120,10 @@ class SAC:
         self.alpha_opt.zero_grad()
         # One backward for both losses (they share no parameters). `inputs` stops it at the policy and the
         # temperature: the updated Q only scores actions here, so its weight gradients are never computed.
-        (pi_loss.sum() + alpha_loss.sum()).backward(inputs=[*self.pi_opt.params, self.log_alpha])
+        (pi_loss.sum() + alpha_loss.sum()).backward(inputs=[*self.actor.parameters(), self.log_alpha])
         self.pi_opt.step()
         self.alpha_opt.step()
-
-        with torch.no_grad():
-            self.q_target_flat.data.lerp_(self.q_opt.flat.data, hp.tau)  # Polyak: target += tau * (online - target)
-            self.q_target_flat.sync_low()
+        polyak(self.q_target, self.q, hp.tau)
         return {
             "loss/q": q_loss.detach(),
             "loss/policy": pi_loss.detach(),
@@ -150,7 +152,6 @@ class SAC:
     def load_state_dict(self, sd: dict) -> None:
         for k, m in self.modules().items():
             m.load_state_dict(sd[k])
-        self.q_target_flat.sync_low()
         with torch.no_grad():
             self.log_alpha.copy_(sd["log_alpha"])
         self.pi_opt.load_state_dict(sd["pi_opt"])

@@ -12,15 +12,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from d2rl.agents.common import (
-    DeterministicActor,
-    EnsembleQ,
-    FlatAdam,
-    FlatParams,
-    MemberNoise,
-    bf16_layers,
-    trunk_sranks,
-)
+from d2rl.agents.common import DeterministicActor, EnsembleQ, MemberNoise, adam, check_init, polyak, trunk_sranks
 from d2rl.config import HParams, RunConfig
 from d2rl.nets import seeded_members, set_precision
 
@@ -55,10 +47,15 @@ class TD3Params(HParams):
     """Gradient updates per environment step."""
     update_during_start: bool = False
     """sfujim/TD3 main.py trains only from start_timesteps on."""
+    init: str = "default"
+    """Initialisation of the actor and Q trunks: nn.Linear's default, as sfujim/TD3 (no custom init).
+    One of d2rl.nets.INITS."""
     precision: str = "fp32"
-    """Hidden-layer matmuls: `fp32` (the paper's), or `bf16` (faster on AMX CPUs and GPUs; bf16 weight
-    copies refreshed once per step, while the weights Adam updates, heads and losses stay fp32). A compute
-    choice of ours, not the paper's."""
+    """Hidden-layer matmuls: `fp32` (the paper's), or `bf16` autocast (faster on AMX CPUs and GPUs; weights,
+    heads, losses and Adam stay fp32). A compute choice of ours, not the paper's."""
+
+    def __post_init__(self) -> None:
+        check_init(self.init)
 
 
 @dataclass(frozen=True)
@@ -82,23 +79,21 @@ class TD3:
         self.K, self.act_dim = len(self.seeds), act_dim
         self.device = torch.device(cfg.device)
         self.actor = seeded_members(
-            lambda m: DeterministicActor(cfg.policy_arch, obs_dim, act_dim, cfg.policy_depth, cfg.policy_width, m),
+            lambda m: DeterministicActor(cfg.policy_arch, obs_dim, act_dim, cfg.policy_depth, cfg.policy_width, m,
+                                         self.hp.init),
             self.seeds, salt=1,
         ).to(self.device)
         self.q = seeded_members(
-            lambda m: EnsembleQ(cfg.q_arch, obs_dim + act_dim, cfg.q_depth, cfg.q_width, m, n=self.hp.n_q),
+            lambda m: EnsembleQ(cfg.q_arch, obs_dim + act_dim, cfg.q_depth, cfg.q_width, m, n=self.hp.n_q,
+                                init=self.hp.init),
             self.seeds, salt=2,
         ).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
         for net in (self.actor, self.q, self.actor_target, self.q_target):  # targets too: the TD target
             set_precision(net, self.hp.precision)
-        self.pi_opt = FlatAdam(self.actor.parameters(), self.hp.lr_policy, low=bf16_layers(self.actor))
-        self.q_opt = FlatAdam(self.q.parameters(), self.hp.lr_q, low=bf16_layers(self.q))
-        self.targets = [  # (target, online) pairs for Polyak averaging, one kernel each
-            (FlatParams(t.parameters(), bf16_layers(t), grads=False), o.flat)
-            for t, o in ((self.actor_target, self.pi_opt), (self.q_target, self.q_opt))
-        ]
+        self.pi_opt = adam(self.actor.parameters(), self.hp.lr_policy)
+        self.q_opt = adam(self.q.parameters(), self.hp.lr_q)
         self.noise = MemberNoise(self.seeds)
         self.n_updates = 0
         self._last_pi_loss = torch.zeros(self.K, device=self.device)
@@ -132,12 +127,10 @@ class TD3:
         if self.n_updates % hp.policy_delay == 0:
             pi_loss = -self.q(b["obs"], self.actor(b["obs"]))[:, 0].mean(-1)  # Q1, as in TD3
             self.pi_opt.zero_grad()
-            pi_loss.sum().backward(inputs=self.pi_opt.params)  # Q only scores here: no weight gradients for it
+            pi_loss.sum().backward(inputs=list(self.actor.parameters()))  # Q only scores: no weight gradients
             self.pi_opt.step()
-            with torch.no_grad():
-                for target, online in self.targets:  # Polyak: target += tau * (online - target)
-                    target.data.lerp_(online.data, hp.tau)
-                    target.sync_low()
+            polyak(self.actor_target, self.actor, hp.tau)
+            polyak(self.q_target, self.q, hp.tau)
             self._last_pi_loss = pi_loss.detach()
         return {"loss/q": q_loss.detach(), "loss/policy": self._last_pi_loss}
 
@@ -160,8 +153,6 @@ class TD3:
     def load_state_dict(self, sd: dict) -> None:
         for k, m in self.modules().items():
             m.load_state_dict(sd[k])
-        for target, _ in self.targets:
-            target.sync_low()
         self.pi_opt.load_state_dict(sd["pi_opt"])
         self.q_opt.load_state_dict(sd["q_opt"])
         self.noise.load(sd["noise"])
