@@ -34,8 +34,11 @@ def _digest(obj: Any) -> str:
 
 
 def _declared(cfg: RunConfig) -> dict[str, Any]:
+    """The declared settings without seeds, and without those that decide nothing for this run."""
     d = cfg.to_dict()
     d.pop("seeds")
+    if cfg.obs != "pixels":
+        d.pop("render_quality", None)  # nothing renders: state runs that differ only here compute the same
     return d
 
 

@@ -165,6 +165,12 @@ def test_render_quality_reaches_the_envs_and_the_params(quality, shadows):
     assert run_params(m)["cfg.render_quality"] == quality
 
 
+def test_render_quality_is_part_of_a_pixel_runs_identity_only():
+    pixels = RunConfig(algo="curl", obs="pixels", env="dmc:cartpole-swingup")
+    assert identity.member_hash(pixels, 0) != identity.member_hash(pixels.replace(render_quality="paper"), 0)
+    assert identity.member_hash(TINY, 0) == identity.member_hash(TINY.replace(render_quality="paper"), 0)
+
+
 def test_bad_render_quality_is_refused():
     from d2rl.config import ConfigError
     from d2rl.validate import validate
