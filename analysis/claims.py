@@ -589,7 +589,8 @@ def verdict_sentence(r: ClaimResult) -> str:
                       "effect size")
         else:
             decide = "some sub-tests had no data"
-        head = f"{v} at {budgets}: {ivs or 'no interval'} include their null; {decide}"
+        verb = "includes its" if len(open_) == 1 else "include their"
+        head = f"{v} at {budgets}: {ivs or 'no interval'} {verb} null; {decide}"
     cover = Coverage()
     for t in r.tests:
         cover = cover + t.cover

@@ -29,7 +29,8 @@ def _unique(keys: list[str]) -> list[str]:
 
 
 def _save(fig: Any, path: Path, title: str) -> Path:
-    fig.suptitle("\n".join(textwrap.wrap(title, 90)), fontsize=9, y=1.02)
+    lines = textwrap.wrap(title, 90)
+    fig.suptitle("\n".join(lines), fontsize=9, y=1.02, va="bottom")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130, bbox_inches="tight")
     plt.close(fig)
@@ -65,8 +66,11 @@ def plot_intervals(points: dict[str, float], intervals: dict[str, tuple[float, f
     names = list(points)
     pe = {k: np.array([points[k]]) for k in names}
     ie = {k: np.array([[intervals[k][0]], [intervals[k][1]]]) for k in names}
-    fig, axes = plot_utils.plot_interval_estimates(pe, ie, metric_names=[metric], algorithms=names,
-                                                   xlabel=metric, subfigure_width=5.0, row_height=0.5)
+    rows = max(len(names), 2)
+    fig, axes = plot_utils.plot_interval_estimates(pe, ie, metric_names=[""], algorithms=names, xlabel=metric,
+                                                   subfigure_width=5.0, row_height=0.6,
+                                                   xlabel_y_coordinate=-0.5 / (0.6 * rows), ticklabelsize="medium",
+                                                   labelsize="medium")
     ax = axes[0] if isinstance(axes, (list, np.ndarray)) else axes
     if null is not None:
         ax.axvline(null, color="gray", lw=0.8, ls="--")

@@ -46,7 +46,10 @@ class Interval:
     hi: float
 
     def text(self, d: int = 2) -> str:
-        return f"{self.point:.{d}f} [{self.lo:.{d}f}, {self.hi:.{d}f}]"
+        def f(x: float) -> str:
+            return f"{round(x, d) + 0.0:.{d}f}"  # + 0.0: no "-0.00"
+
+        return f"{f(self.point)} [{f(self.lo)}, {f(self.hi)}]"
 
 
 def seeds_to_decide(iv: Interval | None, null: float, n: int) -> int | None:
