@@ -7,8 +7,9 @@ import json
 import pytest
 from golden_curves import CONFIGS, PATH, curves
 
-RTOL = 1e-4
-"""Relative tolerance: refactors may reorder float sums (rounding), never change the arithmetic."""
+RTOL = 1e-6
+"""Relative tolerance. A seeded CPU run repeats bit for bit; a change that only reorders float sums shows up
+here too (a training run amplifies rounding), and is regenerated with the rounding shown in the commit."""
 
 
 @pytest.mark.slow
