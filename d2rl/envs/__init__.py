@@ -16,7 +16,10 @@ import difflib
 import math
 import os
 import re
+from collections.abc import Callable
+from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -56,6 +59,36 @@ def _split(spec: str) -> tuple[str, str]:
     return family, env_id
 
 
+def _close(word: str, choices) -> str:
+    near = difflib.get_close_matches(word, list(choices), n=3, cutoff=0.6)
+    return f" (did you mean {' or '.join(near)}?)" if near else ""
+
+
+# ---- the families: one block of small functions each, and a row in FAMILY_TABLE -----------------------
+def _gym_check(env_id: str, obs: str) -> None:
+    if env_id not in gym.registry:
+        raise ConfigError(
+            f"Gymnasium id {env_id!r} is not registered (gymnasium {gym.__version__}){_close(env_id, gym.registry)}"
+        )
+    if obs == "pixels":
+        raise ConfigError(
+            f"obs 'pixels' is not supported for gym environments ('gym:{env_id}'); "
+            "use obs 'states', or a dmc:<domain>-<task> spec for pixels"
+        )
+
+
+def _gym_make(env_id: str, seed: int, obs: str, repeat: int, **_: Any) -> gym.Env:
+    from d2rl.envs.gym_env import GymAdapter
+
+    return GymAdapter(env_id, seed, action_repeat=repeat)
+
+
+def _gym_about(env_id: str) -> dict[str, Any]:
+    m = re.search(r"-(v\d+)$", env_id)
+    return {"env_version": m.group(1) if m else "unversioned", "env_backend": f"gymnasium=={gym.__version__}",
+            "limit": gym.spec(env_id).max_episode_steps or 0}
+
+
 @lru_cache(maxsize=1)
 def _dmc_tasks() -> tuple[str, ...]:
     from dm_control import suite
@@ -63,37 +96,80 @@ def _dmc_tasks() -> tuple[str, ...]:
     return tuple(sorted(f"{d}-{t}" for d, t in suite.ALL_TASKS))
 
 
-def _close(word: str, choices) -> str:
-    near = difflib.get_close_matches(word, list(choices), n=3, cutoff=0.6)
-    return f" (did you mean {' or '.join(near)}?)" if near else ""
+def _dmc_check(env_id: str, obs: str) -> None:
+    tasks = _dmc_tasks()
+    if env_id not in tasks:
+        raise ConfigError(
+            f"unknown DM Control domain-task {env_id!r}{_close(env_id, tasks)}; valid: {', '.join(tasks)}"
+        )
 
 
+def _dmc_make(env_id: str, seed: int, obs: str, repeat: int, render_quality: str, frame_stack: int,
+              image_size: int) -> gym.Env:
+    from d2rl.envs.dmc import DMCEnv
+
+    env = DMCEnv(env_id, seed, action_repeat=repeat, pixels=obs == "pixels", render_quality=render_quality,
+                 image_size=image_size)
+    if obs == "pixels":
+        from d2rl.envs.pixels import FrameStack
+
+        return FrameStack(env, frame_stack)
+    return env
+
+
+def _dmc_about(env_id: str) -> dict[str, Any]:
+    from d2rl.envs.dmc import dm_control_version, step_limit
+
+    version = dm_control_version()
+    return {"env_version": version, "env_backend": f"dm-control=={version}", "limit": step_limit(env_id)}
+
+
+def _rwrl_check(env_id: str, obs: str) -> None:
+    from d2rl.envs.rwrl import parse_id
+
+    parse_id(env_id, obs)
+
+
+def _rwrl_make(env_id: str, seed: int, obs: str, repeat: int, **_: Any) -> gym.Env:
+    from d2rl.envs import rwrl
+
+    return rwrl.make(env_id, seed, action_repeat=repeat)
+
+
+def _rwrl_about(env_id: str) -> dict[str, Any]:
+    from d2rl.envs import rwrl
+
+    return {**_dmc_about(env_id.rsplit("-", 1)[0]), **rwrl.describe(env_id)}
+
+
+@dataclass(frozen=True)
+class Family:
+    """How one family is checked (registry lookup only), built and described (its version and time limit)."""
+
+    check: Callable[[str, str], None]
+    """(id, obs) -> None; raises ConfigError naming the bad id or obs and the valid ones."""
+    make: Callable[..., gym.Env]
+    """(id, seed, obs, repeat, render_quality=, frame_stack=, image_size=) -> env."""
+    about: Callable[[str], dict[str, Any]]
+    """id -> {env_version, env_backend, limit (control steps, 0 = none), and any family-specific env_* params}."""
+
+
+FAMILY_TABLE: dict[str, Family] = {
+    "gym": Family(_gym_check, _gym_make, _gym_about),
+    "dmc": Family(_dmc_check, _dmc_make, _dmc_about),
+    "rwrl": Family(_rwrl_check, _rwrl_make, _rwrl_about),
+}
+"""A new family: its module under d2rl/envs/, three small functions above and a row here."""
+assert set(FAMILY_TABLE) == set(FAMILIES), "FAMILIES and FAMILY_TABLE must name the same families"
+
+
+# ---- the one entry point per job --------------------------------------------------------------------------
 def check_spec(spec: str, obs: str = "states") -> tuple[str, str]:
     """Validate a spec without building the env (registry lookup only); returns (family, id)."""
     if obs not in OBS_KINDS:
         raise ConfigError(f"unknown obs {obs!r}; valid choices: {', '.join(OBS_KINDS)}")
     family, env_id = _split(spec)
-    if family == "gym":
-        if env_id not in gym.registry:
-            raise ConfigError(
-                f"Gymnasium id {env_id!r} is not registered (gymnasium {gym.__version__})"
-                f"{_close(env_id, gym.registry)}"
-            )
-        if obs == "pixels":
-            raise ConfigError(
-                f"obs 'pixels' is not supported for gym environments ({spec!r}); "
-                "use obs 'states', or a dmc:<domain>-<task> spec for pixels"
-            )
-    elif family == "rwrl":
-        from d2rl.envs.rwrl import parse_id
-
-        parse_id(env_id, obs)
-    else:
-        tasks = _dmc_tasks()
-        if env_id not in tasks:
-            raise ConfigError(
-                f"unknown DM Control domain-task {env_id!r}{_close(env_id, tasks)}; valid: {', '.join(tasks)}"
-            )
+    FAMILY_TABLE[family].check(env_id, obs)
     return family, env_id
 
 
@@ -134,29 +210,8 @@ def make(
     family, env_id = check_spec(spec, obs)
     _check_args(action_repeat, render_quality, frame_stack, image_size)
     repeat = _repeat(family, env_id, obs, action_repeat)
-    if family == "gym":
-        from d2rl.envs.gym_env import GymAdapter
-
-        return GymAdapter(env_id, seed, action_repeat=repeat)
-    if family == "rwrl":
-        from d2rl.envs import rwrl
-
-        return rwrl.make(env_id, seed, action_repeat=repeat)
-    from d2rl.envs.dmc import DMCEnv
-
-    env = DMCEnv(
-        env_id,
-        seed,
-        action_repeat=repeat,
-        pixels=obs == "pixels",
-        render_quality=render_quality,
-        image_size=image_size,
-    )
-    if obs == "pixels":
-        from d2rl.envs.pixels import FrameStack
-
-        return FrameStack(env, frame_stack)
-    return env
+    return FAMILY_TABLE[family].make(env_id, seed, obs, repeat, render_quality=render_quality,
+                                     frame_stack=frame_stack, image_size=image_size)
 
 
 def describe(
@@ -172,45 +227,35 @@ def describe(
     family, env_id = check_spec(spec, obs)
     _check_args(action_repeat, render_quality, frame_stack, image_size)
     repeat = _repeat(family, env_id, obs, action_repeat)
-    if family == "gym":
-        gspec = gym.spec(env_id)
-        m = re.search(r"-(v\d+)$", env_id)
-        version = m.group(1) if m else "unversioned"
-        limit = gspec.max_episode_steps or 0
-        backend = f"gymnasium=={gym.__version__}"
-    else:
-        from d2rl.envs.dmc import PIXEL_CAMERA, dm_control_version, step_limit
-
-        version = dm_control_version()
-        limit = step_limit(env_id.rsplit("-", 1)[0] if family == "rwrl" else env_id)
-        backend = f"dm-control=={version}"
+    about = dict(FAMILY_TABLE[family].about(env_id))
+    limit = about.pop("limit")
     out: dict[str, str | int] = {
         "env_family": family,
         "env_id": env_id,
-        "env_version": version,
-        "env_backend": backend,
+        "env_version": about.pop("env_version"),
+        "env_backend": about.pop("env_backend"),
         "env_obs": obs,
         "env_action_repeat": repeat,
         "env_max_episode_steps": math.ceil(limit / repeat) if limit else 0,
     }
     if obs == "pixels":
+        from d2rl.envs.dmc import PIXEL_CAMERA
+
         out |= {
             "env_render_quality": render_quality,
             "env_camera": PIXEL_CAMERA.get(env_id.split("-", 1)[0], 0),
             "env_image_size": image_size,
             "env_frame_stack": frame_stack,
         }
-    if family == "rwrl":
-        from d2rl.envs import rwrl
-
-        out |= rwrl.describe(env_id)
-    return out
+    return out | about
 
 
 __all__ = [
     "FAMILIES",
     "PLANNED_FAMILIES",
+    "FAMILY_TABLE",
     "RENDER_QUALITIES",
+    "Family",
     "NotBuildable",
     "check_spec",
     "describe",
