@@ -190,7 +190,7 @@ def describe(env_id: str) -> dict[str, str | int]:
     domain, task, level = parse_id(env_id)
     p = DOMAINS[domain]
     lo, hi, _ = p.ranges[level]
-    return {"env_task": f"{domain}-{task}", "env_rwrl_level": level, "env_rwrl_version": VERSION,
+    return {"env_rwrl_task": f"{domain}-{task}", "env_rwrl_level": level, "env_rwrl_version": VERSION,
             "env_rwrl_perturb": f"{p.param} uniform [{lo}, {hi}] every episode",
             "env_rwrl_challenge": ", ".join(f"{k}={v}" for k, v in dataclasses.asdict(LEVELS[level]).items())}
 
