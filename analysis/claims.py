@@ -232,6 +232,8 @@ class SubTest:
     """Short name: `X,Y` for a POI, the quantity for a difference."""
     budget: str = ""
     cover: Coverage = field(default_factory=Coverage)
+    name: str = ""
+    """How a verdict sentence names it (``P(X > Y) @ step``); default the label."""
 
     @property
     def needed(self) -> int | None:
@@ -259,7 +261,7 @@ def _sub(c: Comparison, ctx: Context, prefix: str = "") -> SubTest:
     step = f" @ {c.step:,}" if c.step is not None and len(ctx.steps) > 1 else ""
     metric = f" [{c.metric}]" if c.metric != ctx.artifact.metric else ""
     return SubTest(f"{prefix}{c.text()}", c.verdict, c.poi, 0.5, c.n, "poi", f"{c.x}{step}{metric},{c.y}",
-                   ctx.budget, coverage(ctx, sc, [c.x, c.y], c.step))
+                   ctx.budget, coverage(ctx, sc, [c.x, c.y], c.step), name=f"P({c.x} > {c.y}){step}{metric}")
 
 
 def _missing_variant(what: str, ctx: Context) -> SubTest:
@@ -572,16 +574,16 @@ def verdict_sentence(r: ClaimResult) -> str:
     if v == NOT_TESTED:
         head = f"{v}: {'; '.join(t.text for t in r.tests) or 'no declared artifact tests it'}"
     elif v == SUPPORTED:
-        ivs = ", ".join(f"{t.label} {t.interval.text()}" for t in r.tests if t.interval is not None)
+        ivs = ", ".join(f"{t.name or t.label} {t.interval.text()}" for t in r.tests if t.interval is not None)
         head = f"{v} at {budgets}: every interval lies beyond its null ({ivs})"
     elif v == NOT_SUPPORTED:
-        bad = [t for t in r.tests if t.verdict == NOT_SUPPORTED]
-        ivs = ", ".join(f"{t.label} {t.interval.text()} (null {t.null:g})" for t in bad if t.interval is not None)
+        bad = [t for t in r.tests if t.verdict == NOT_SUPPORTED and t.interval is not None]
+        ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in bad)
         head = f"{v} at {budgets}: reversed, {ivs}"
     else:
         open_ = [t for t in r.tests if t.verdict == INCONCLUSIVE and t.interval is not None]
         needs = [t.needed for t in open_]
-        ivs = ", ".join(f"{t.label} {t.interval.text()} (null {t.null:g})" for t in open_)
+        ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in open_)
         if open_ and all(n is not None for n in needs):
             decide = f"about {max(needs)} seeds per cell would decide it at the measured variance"
         elif open_:

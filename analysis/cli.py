@@ -156,10 +156,11 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
             continue
         sel = select(df, a, args.profile)
         pieces = unbuilt(a, args.profile)
+        where = source + stale_note(df, a, args.profile)
         if a.kind == "figure":
-            written += figures.plot_figure(sel, a, out, source=source, unbuilt=pieces)
+            written += figures.plot_figure(sel, a, out, source=where, unbuilt=pieces)
         else:
-            written += tables.write_table(sel, a, args.profile, out, source=source, unbuilt=pieces)
+            written += tables.write_table(sel, a, args.profile, out, source=where, unbuilt=pieces)
 
     if args.command in ("claims", "all"):
         only = sorted({n for a in arts.values() for n in a.claims}) if args.artifact else None
@@ -180,6 +181,15 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
             written += claims.write_claims_and_plots(df, declared, args.profile, out, reps=args.reps or stats.REPS,
                                                      only=only)
     return written, kept
+
+
+def stale_note(df: Any, a: Any, profile: str) -> str:
+    """`` (N runs tagged <artifact> there are of other configurations)``: runs of the artifact whose identity no
+    longer matches its declaration (a default or an architecture changed), so that an empty panel says so."""
+    owner = getattr(getattr(a, "owner", None), "name", None) or a.name
+    mine = df[df["artifact"].isin({a.name, owner})]
+    n = mine.loc[~mine["config_hash"].isin(a.member_hashes(profile).keys()), "run"].nunique()
+    return f" ({n} run{'s' if n != 1 else ''} tagged {owner} there are of other configurations)" if n else ""
 
 
 def _usable(a: Any, profile: str) -> bool:

@@ -201,3 +201,11 @@ def test_unbuilt_reads_the_artifacts_missing_lines_even_when_shortened():
     assert got[(ENVS[0], "SAC")] == ["environment family 'gym' is declared but not implemented yet",
                                      "algorithm 'sac' needs something"]
     assert set(got) == {(e, v) for e in ENVS for v in ("SAC", "SAC-D2RL")}
+
+
+def test_empty_cells_name_runs_of_older_configurations():
+    art = FakeArtifact("table9", "table")
+    df = long_table().assign(config_hash=lambda d: "old|" + d["config_hash"], artifact="table9")
+    note = cli.stale_note(df, art, "quick")
+    assert note == " (12 runs tagged table9 there are of other configurations)"
+    assert cli.stale_note(long_table().assign(artifact="table9"), art, "quick") == ""
