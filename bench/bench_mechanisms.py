@@ -268,6 +268,28 @@ def compare(arch: str, depth: int, members: int, width: int, bsize: int, precisi
         print(f"{m:<14}{statistics.median(times[m]) * 1e3:>10.2f}{q2:>+8.1%}   {q1:>+10.1%} .. {q3:>+7.1%}")
 
 
+def polyak_share(members: int, width: int, bsize: int, rounds: int) -> None:
+    """Polyak averaging of SAC's twin Q as the library's public ``lerp_`` loop and as ``_foreach_lerp_``, as a
+    share of one update (the library's own agent), interleaved."""
+    from d2rl.agents import make
+    from d2rl.agents.common import polyak
+    from d2rl.config import RunConfig
+
+    cfg = RunConfig(algo="sac", policy_width=width, q_width=width, seeds=tuple(range(members)))
+    agent, b = make(cfg, (OBS,), ACT), batch(members, bsize)
+    t_update, t_loop, t_foreach = [], [], []
+    for _ in range(rounds):
+        for fn, ts in ((lambda: agent.update(b), t_update), (lambda: polyak(agent.q_target, agent.q, 0.005), t_loop),
+                       (lambda: torch._foreach_lerp_(list(agent.q_target.parameters()), list(agent.q.parameters()),
+                                                     0.005), t_foreach)):
+            t = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t)
+    u, lo, fe = (statistics.median(ts) * 1e3 for ts in (t_update, t_loop, t_foreach))
+    print(f"Polyak, mlp-2 x{members}: update {u:.2f} ms; lerp_ loop {lo:.3f} ms ({lo / u:.1%} of it), "
+          f"_foreach_lerp_ {fe:.3f} ms ({fe / u:.1%})")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--rounds", type=int, default=40)
@@ -275,12 +297,17 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--precision", nargs="+", default=["fp32", "bf16"], choices=["fp32", "bf16"])
+    p.add_argument("--polyak-only", action="store_true", help="only the Polyak forms' share of an update")
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     commit = subprocess.run(["git", "log", "--oneline", "-1"], capture_output=True, text=True).stdout.strip()
     print(f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}  commit {commit}\ntorch {torch.__version__}, "
           f"{a.threads} thread(s), {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}; SAC, HalfCheetah shapes")
     assert D2RL in ARCHS.values()
+    for members in (1, 5):
+        polyak_share(members, a.width, a.batch, a.rounds)
+    if a.polyak_only:
+        return
     for precision in a.precision:
         for arch, depth, members in [("mlp", 2, 1), ("mlp", 2, 5), ("d2rl", 4, 1), ("d2rl", 4, 5)]:
             compare(arch, depth, members, a.width, a.batch, precision, a.rounds)

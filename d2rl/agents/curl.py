@@ -166,10 +166,8 @@ class PixelEncoder(nn.Module):
     def conv(self, x: Tensor) -> Tensor:
         """Flattened conv features ``[K, B, out_dim]`` of a prepared batch (flattened H, W, C: channels last).
 
-        One convolution per member and layer. A grouped convolution (``groups=K``) is about as fast on
-        CPU, but its backward pass sums in another order than a single member's, and Adam's first step
-        (about ``lr * sign(grad)``) turns that rounding into differences of ``lr`` wherever a gradient
-        is near zero; per-member convolutions keep a packed member identical to a run of its seed.
+        One convolution per member and layer, so that a packed member computes what a run of its seed does
+        (a grouped convolution sums its backward in another order; bench/README.md).
         """
         out = []
         with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"):
