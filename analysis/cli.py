@@ -135,7 +135,8 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
         table = df
         if not full and csv_path.is_file() and not from_csv:
             old = load.read_runs_csv(csv_path)
-            old = old[~old["run"].isin(set(df["run"]))]
+            # the store's own run of a configuration supersedes the committed one
+            old = old[~old["run"].isin(set(df["run"])) & ~old["config_hash"].isin(set(df["config_hash"].dropna()))]
             if not old.empty:
                 table = pd.concat([df, old], ignore_index=True)
                 kept.append(f"{csv_path}: kept the rows of {old['run'].nunique()} run(s) not in {source}")

@@ -100,6 +100,8 @@ class Comparison:
     """Fewest scored seeds (failures included) in any environment, per variant."""
     poi: Interval | None
     note: str | None = None
+    ragged: bool = False
+    """Some environment holds more seeds than the fewest (none is cut to the fewest)."""
 
     @property
     def n(self) -> int:
@@ -114,7 +116,7 @@ class Comparison:
         if self.poi is None:
             return f"{head}: {self.note or 'no data'} → {self.verdict}"
         extra = f"; {self.note}" if self.note else ""
-        seeds = f"{self.n_x} vs {self.n_y}" if self.n_x == self.n_y else f"≥{self.n_x} vs ≥{self.n_y}"
+        seeds = f"at least {self.n_x} vs {self.n_y}" if self.ragged else f"{self.n_x} vs {self.n_y}"
         return (f"{head} over {len(self.envs)} env(s), {seeds} seeds per env: "
                 f"{self.poi.text()}{extra} → {self.verdict}")
 
@@ -255,7 +257,8 @@ def poi(scores: pd.DataFrame, x: str, y: str, metric: str, step: int | None, rep
     iv = bootstrap({"x": mx, "y": my}, lambda s: poi_stat(s["x"], s["y"]), reps)
     nx, ny = min(len(a) for a in mx), min(len(a) for a in my)
     note = f"fewer than {MIN_SEEDS} seeds: no verdict" if min(nx, ny) < MIN_SEEDS else None
-    return Comparison(x, y, metric, step, tuple(envs), nx, ny, iv, note)
+    ragged = len({len(a) for a in mx}) > 1 or len({len(a) for a in my}) > 1
+    return Comparison(x, y, metric, step, tuple(envs), nx, ny, iv, note, ragged)
 
 
 def flip(c: Comparison) -> Comparison:

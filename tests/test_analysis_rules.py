@@ -168,6 +168,7 @@ def test_missing_runs_are_named_and_do_not_cut_other_cells():
     y = [sc[(sc.variant == "SAC") & (sc.env == e)]["value"].to_numpy() for e in envs]
     by_hand = np.mean([((a[:, None] > b[None]) + 0.5 * (a[:, None] == b[None])).mean() for a, b in zip(x, y)])
     assert c.poi.point == pytest.approx(by_hand)
+    assert c.ragged and "at least 3 vs 5 seeds per env" in c.text()
     r = verdict(df, _figure3(), 2)
     sentence = claims.verdict_sentence(r)
     assert "2 of 20 declared runs missing" in sentence
