@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from d2rl import identity
-from d2rl.config import ALGOS, OBS_KINDS, RENDER_QUALITIES, ConfigError, RunConfig, parse_seeds
+from d2rl.config import OBS_KINDS, RENDER_QUALITIES, ConfigError, RunConfig, parse_seeds
 from d2rl.validate import validate
 
 PAPER_WIDTH = {"gym": 256, "dmc": 1024}  # paper SAC table: 256 on Gym, 1024 on DM Control
@@ -37,6 +37,7 @@ def _hp_value(text: str) -> Any:
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """The flags of `run` (what to train, budget, tracking); `reproduce` takes its grid from experiment files."""
+    from d2rl.agents import ALGOS
     from d2rl.nets import ARCHS
 
     g = p.add_argument_group("what to train")

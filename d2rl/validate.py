@@ -7,7 +7,7 @@ one way: config knows no other d2rl module.
 from __future__ import annotations
 
 from d2rl import agents, envs, nets
-from d2rl.config import ALGOS, DEVICES, OBS_KINDS, RENDER_QUALITIES, Budget, ConfigError, RunConfig
+from d2rl.config import DEVICES, OBS_KINDS, RENDER_QUALITIES, Budget, ConfigError, RunConfig
 
 POSITIVE_HP = ("updates_per_step", "batch_size", "buffer_size")
 """Integer hyperparameters that must be >= 1 wherever an algorithm has them (0 would train nothing)."""
@@ -15,8 +15,8 @@ POSITIVE_HP = ("updates_per_step", "batch_size", "buffer_size")
 
 def validate(cfg: RunConfig) -> RunConfig:
     """Raise ConfigError naming the bad value and the valid choices; return `cfg` unchanged when it is valid."""
-    if cfg.algo not in ALGOS:
-        raise ConfigError(f"unknown algo {cfg.algo!r}; valid choices: {', '.join(ALGOS)}")
+    if cfg.algo not in agents.ALGOS:
+        raise ConfigError(f"unknown algo {cfg.algo!r}; valid choices: {', '.join(agents.ALGOS)}")
     if cfg.obs not in OBS_KINDS:
         raise ConfigError(f"unknown obs {cfg.obs!r}; valid choices: {', '.join(OBS_KINDS)}")
     if cfg.device not in DEVICES and not cfg.device.startswith("cuda:"):

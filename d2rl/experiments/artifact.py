@@ -170,7 +170,7 @@ class Artifact:
 
 def _problems(t: Trial, validate) -> list[str]:
     """Every reason one trial cannot run: an unbuilt algorithm and an unbuilt env family both show."""
-    from d2rl.config import ALGOS
+    from d2rl.agents import ALGOS
 
     out = []
     if t.cfg.algo not in ALGOS:
