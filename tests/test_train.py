@@ -9,7 +9,7 @@ import torch
 from d2rl import identity
 from d2rl.config import RunConfig
 from d2rl.tracking import MemorySink, MLflowSink
-from d2rl.train import load_checkpoint, train
+from d2rl.train import PHASES, load_checkpoint, train
 
 TINY = RunConfig(algo="sac", env="gym:Pendulum-v1", policy_arch="d2rl", policy_depth=2, q_arch="d2rl", q_depth=2,
                  policy_width=16, q_width=16, seeds=(0, 1), steps=600, eval_every=200, eval_episodes=1,
@@ -49,7 +49,8 @@ def test_metrics_and_tags(tmp_path):
     names = {n for n, _, _ in sink.metrics[0]}
     for n in ("eval/return", "eval/return_std", "train/episode_return", "loss/q", "loss/policy", "loss/alpha",
               "alpha", "perf/sps", "srank/q_features", "srank/q_weights", "srank/policy_features",
-              "srank/policy_weights"):
+              "srank/policy_weights", "train/episode_length", "perf/time_total",
+              *(f"perf/time_{phase}" for phase in PHASES)):
         assert n in names, n
     assert sink.tags[1]["seed"] == "1" and sink.tags[0]["artifact"] == "x"
     assert sink.tags[0]["config_hash"] == identity.member_hash(TINY, 0) != identity.member_hash(TINY, 1)
