@@ -72,6 +72,7 @@ class Progress:
     obs: np.ndarray
     ep_ret: np.ndarray
     ep_len: np.ndarray
+    """Return and length (environment steps) of each member's open episode."""
     first: np.ndarray
     """The observation starts an episode (the pixel replay stores its frame stack)."""
     failed: dict[int, str] = field(default_factory=dict)
