@@ -12,6 +12,7 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
+from d2rl.augment import member_generators
 from d2rl.config import ConfigError
 from d2rl.nets import INITS, make_net
 from d2rl.srank import srank
@@ -87,11 +88,7 @@ class MemberNoise:
     """One torch.Generator per member: each seed has its own random stream, as a single run would."""
 
     def __init__(self, seeds: list[int], salt: int = 7):
-        self.gens = []
-        for s in seeds:
-            g = torch.Generator()
-            g.manual_seed(s * 1_000_003 + salt)
-            self.gens.append(g)
+        self.gens = member_generators(seeds, salt)
 
     def normal(self, *shape: int) -> Tensor:
         return torch.stack([torch.randn(shape, generator=g) for g in self.gens])
@@ -118,10 +115,8 @@ def check_init(init: str) -> None:
 
 
 def adam(params, lr: float, betas: tuple[float, float] = (0.9, 0.999)) -> torch.optim.Adam:
-    """The optimiser of every agent: torch's Adam, with its fused kernel on CPU and CUDA."""
-    params = list(params)
-    fused = all(p.device.type in ("cpu", "cuda") for p in params)
-    return torch.optim.Adam(params, lr=lr, betas=betas, fused=fused)
+    """The optimiser of every agent: torch's Adam with its fused kernel (CPU and CUDA, the supported devices)."""
+    return torch.optim.Adam(params, lr=lr, betas=betas, fused=True)
 
 
 @torch.no_grad()
