@@ -140,7 +140,7 @@ class Context:
 
     @property
     def budget(self) -> str:
-        return budget(self.sel).short()
+        return budget(self.sel, failed=self.failed).short()
 
     def scores(self, step: int | None, metric: str | None = None) -> pd.DataFrame:
         key = ("scores", step, metric or self.artifact.metric)
@@ -512,7 +512,7 @@ def evidence(ctx: Context) -> ArtifactEvidence:
     declared = getattr(a, "comparisons", None) or [(a.baseline, a.treatment)]
     comps = [ctx.poi(t, b, ctx.final, metric) for b, t in declared]
     n_failed = len(ctx.failed)
-    return ArtifactEvidence(a.name, a.title, budget(ctx.sel, metric).text(), len(ctx.miss) - n_failed,
+    return ArtifactEvidence(a.name, a.title, budget(ctx.sel, metric, ctx.failed).text(), len(ctx.miss) - n_failed,
                             len(ctx.members), n_failed, ctx.final, metric, iq, stats.env_means(sc), comps)
 
 

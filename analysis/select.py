@@ -140,6 +140,7 @@ class Budget:
     max_seeds: int
     widths: tuple[str, ...]
     n_runs: int
+    n_failed: int = 0
 
     def text(self) -> str:
         if self.n_runs == 0:
@@ -149,7 +150,8 @@ class Budget:
                else f"{self.min_seeds}–{self.max_seeds}")
         seeds = f"seeds {{{', '.join(map(str, self.seeds))}}} ({per} per curve/cell)"
         width = f"width {', '.join(self.widths)}" if self.widths else "width unknown"
-        return f"{steps}; {seeds}; {width}; {self.n_runs} finished run{'s' if self.n_runs != 1 else ''}"
+        failed = f" and {self.n_failed} FAILED" if self.n_failed else ""
+        return f"{steps}; {seeds}; {width}; {self.n_runs} finished run{'s' if self.n_runs != 1 else ''}{failed}"
 
     def short(self) -> str:
         """The budget in a few words, for a verdict sentence: steps, seeds per cell, width."""
@@ -161,13 +163,18 @@ class Budget:
         return f"{steps}, {per} seed{'s' if self.max_seeds != 1 else ''} per cell{width}"
 
 
-def budget(sel: pd.DataFrame, metric: str = "eval/return") -> Budget:
-    """Steps, seeds and widths of the selected runs, read from the data."""
+def budget(sel: pd.DataFrame, metric: str = "eval/return", failed: pd.DataFrame | None = None) -> Budget:
+    """Steps, seeds and widths of the selected runs, read from the data; ``failed`` members (``failures``)
+    count as seeds of their cells, since they count as failures in every verdict."""
+    n_failed = 0 if failed is None else len(failed)
     if sel.empty:
-        return Budget(None, (), 0, 0, (), 0)
+        return Budget(None, (), 0, 0, (), 0, n_failed)
     m = sel[sel["metric"] == metric] if (sel["metric"] == metric).any() else sel
     max_step = int(m["step"].max()) if m["step"].notna().any() else None
-    per_cell = sel.groupby(["variant", "env"])["seed"].nunique()
+    cells = sel[["variant", "env", "seed"]]
+    if n_failed:
+        cells = pd.concat([cells, failed[["variant", "env", "seed"]]], ignore_index=True)
+    per_cell = cells.drop_duplicates().groupby(["variant", "env"])["seed"].nunique()
     widths = set()
     for r in sel.drop_duplicates("run").itertuples():
         pw, qw = r.policy_width, r.q_width
@@ -177,7 +184,7 @@ def budget(sel: pd.DataFrame, metric: str = "eval/return") -> Budget:
             widths.add(str(r.width))
     seeds = tuple(sorted(int(s) for s in sel["seed"].dropna().unique()))
     return Budget(max_step, seeds, int(per_cell.min()), int(per_cell.max()), tuple(sorted(widths)),
-                  int(sel["run"].nunique()))
+                  int(sel["run"].nunique()), n_failed)
 
 
 def score_step_of(profile: Any) -> list[int]:

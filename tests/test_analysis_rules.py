@@ -149,7 +149,9 @@ def test_failed_runs_count_as_the_lowest_score_not_as_absent():
     assert r.verdict == stats.INCONCLUSIVE, r.tests[0].line()
     # per env, of 25 pairs: 3 x 5 wins; each failure ties SAC's lowest seed (half) and loses to the other 4
     assert r.tests[0].interval.point == pytest.approx((15 + 2 * 0.5) / 25)
-    assert "4 FAILED runs counted as failures" in claims.verdict_sentence(r)
+    sentence = claims.verdict_sentence(r)
+    assert "4 FAILED runs counted as failures" in sentence
+    assert sentence.startswith("inconclusive at 2,000 environment steps, 5 seeds per cell")  # failures are seeds
 
 
 def test_missing_runs_are_named_and_do_not_cut_other_cells():
