@@ -40,20 +40,18 @@ def _uniform(shape: tuple[int, ...], fan_in: int) -> nn.Parameter:
 class PackedLinear(nn.Module):
     """K independent affine maps: ``y[k] = x[k] @ weight[k] + bias[k]`` in one ``baddbmm``.
 
-    ``fan_in`` sets the default init scale (D2RL passes the fan-in of the concatenated layer it is part of).
     ``acc``, if given, replaces the bias and is accumulated into in place: D2RL's x-term, which saves a new
     tensor per layer (the in-place accumulation in bench/README.md).
     """
 
-    def __init__(self, in_dim: int, out_dim: int, members: int, fan_in: int | None = None, bias: bool = True):
+    def __init__(self, in_dim: int, out_dim: int, members: int):
         super().__init__()
-        fan_in = fan_in or in_dim
-        self.weight = _uniform((members, in_dim, out_dim), fan_in)
-        self.bias = _uniform((members, 1, out_dim), fan_in) if bias else None
+        self.weight = _uniform((members, in_dim, out_dim), in_dim)
+        self.bias = _uniform((members, 1, out_dim), in_dim)
 
     @classmethod
     def of(cls, weight: Tensor, bias: Tensor | None) -> PackedLinear:
-        """A layer holding (copies of) these initial values."""
+        """A layer holding (copies of) these initial values (D2RL's blocks, drawn at the concatenated fan-in)."""
         layer = cls.__new__(cls)
         nn.Module.__init__(layer)
         layer.weight = nn.Parameter(weight.detach().clone())
