@@ -67,7 +67,8 @@ def launches(monkeypatch):
             for s in u.cfg.seeds:
                 tags = {**run_tags(u.cfg, s), **u.tags, "mlflow.runName": u.cfg.run_name(s)}
                 c.set_terminated(c.create_run(exp, tags=tags).info.run_id, "FINISHED")
-        locks = {p.name: json.loads(p.read_text()) for p in (Path(ckpt_root) / "locks").glob("*.lock")}
+        folder = checkpoints.lock_folder(plan.results, plan.tracking_uri, plan.experiment)
+        locks = {p.name: json.loads(p.read_text()) for p in folder.glob("*.lock")}
         calls.append({"plan": plan, "ckpt_root": Path(ckpt_root), "locks": locks})
         return []
 
@@ -164,7 +165,7 @@ def _holder(folder: Path, artifact: str, uri: str) -> subprocess.Popen:
 
 def test_second_sweep_on_one_store_and_artifact_exits_2_naming_the_holder(tmp_path, launches):
     uri = _uri(tmp_path)
-    locks = checkpoints.store_root(tmp_path / "results", uri, "d2rl") / "locks"
+    locks = checkpoints.lock_folder(tmp_path / "results", uri, "d2rl")
     holder = _holder(locks, "figure2", uri)
     try:
         rc, out, err = _run(tmp_path)
@@ -187,7 +188,7 @@ def test_second_sweep_on_one_store_and_artifact_exits_2_naming_the_holder(tmp_pa
 
 def test_lock_of_a_killed_sweep_is_taken_over(tmp_path, launches):
     uri = _uri(tmp_path)
-    locks = checkpoints.store_root(tmp_path / "results", uri, "d2rl") / "locks"
+    locks = checkpoints.lock_folder(tmp_path / "results", uri, "d2rl")
     holder = _holder(locks, "figure2", uri)
     holder.kill()
     holder.wait(timeout=60)
@@ -200,7 +201,7 @@ def test_lock_of_a_killed_sweep_is_taken_over(tmp_path, launches):
 
 def test_lock_left_on_another_host_is_refused(tmp_path, launches):
     uri = _uri(tmp_path)
-    locks = checkpoints.store_root(tmp_path / "results", uri, "d2rl") / "locks"
+    locks = checkpoints.lock_folder(tmp_path / "results", uri, "d2rl")
     locks.mkdir(parents=True)
     (locks / "figure2.lock").write_text(json.dumps({"pid": 4242, "host": "elsewhere", "started": "2026-12-15"}))
     rc, out, err = _run(tmp_path)

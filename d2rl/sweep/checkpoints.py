@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from contextlib import suppress
 from pathlib import Path
 
 from d2rl import identity
@@ -23,8 +24,14 @@ def store_key(uri: str, experiment: str) -> str:
 
 
 def store_root(results: Path, uri: str, experiment: str) -> Path:
-    """The folder of one store's checkpoints (and its sweep locks)."""
+    """The folder of one store's checkpoints."""
     return Path(results) / "checkpoints" / store_key(uri, experiment)
+
+
+def lock_folder(results: Path, uri: str, experiment: str) -> Path:
+    """The folder of one store's sweep locks: in the results folder the probes checked, not beside the checkpoints
+    (a full checkpoint disk fails the trials' runs with the reason, it does not refuse the sweep)."""
+    return Path(results) / "locks" / store_key(uri, experiment)
 
 
 def trial_dir(root: Path, cfg: RunConfig) -> Path:
@@ -33,10 +40,11 @@ def trial_dir(root: Path, cfg: RunConfig) -> Path:
 
 def describe(root: Path, uri: str, experiment: str) -> None:
     """Write `store.json`: which store the folder's checkpoints belong to (for a reader; nothing reads it)."""
-    root.mkdir(parents=True, exist_ok=True)
     path = root / "store.json"
-    if not path.exists():
-        path.write_text(json.dumps({"tracking_uri": uri, "experiment": experiment}, indent=2) + "\n")
+    with suppress(OSError):  # a full or read-only checkpoint disk: the trials report it on their runs
+        root.mkdir(parents=True, exist_ok=True)
+        if not path.exists():
+            path.write_text(json.dumps({"tracking_uri": uri, "experiment": experiment}, indent=2) + "\n")
 
 
 def _run_ids(ckpt: Path) -> list[str]:

@@ -70,13 +70,10 @@ def reproduce(args: argparse.Namespace, out=None, err=None) -> int:
         print(f"d2rl-sweep reproduce: error: {refused}", file=err)
         return EXIT_USAGE
     if not plan.units:
-        print_plan(plan, out=out, detail=False)
-        print("nothing to run: every run of the selection is FINISHED in MLflow", file=out)
-        if plan.stale:  # their new runs finished in a sweep that died before it could tag them
-            _supersede(plan, store.runs_by_hash(plan.tracking_uri, plan.experiment) or {}, out)
-        return EXIT_OK
+        return _nothing_to_run(plan, out)
     root = checkpoints.store_root(plan.results, plan.tracking_uri, plan.experiment)
-    lock = SweepLock(root / "locks", plan.lock_names, plan.tracking_uri)
+    lock = SweepLock(checkpoints.lock_folder(plan.results, plan.tracking_uri, plan.experiment), plan.lock_names,
+                     plan.tracking_uri)
     try:
         check_launch(plan.tracking_uri, plan.results, args)
         lock.__enter__()
@@ -87,6 +84,7 @@ def reproduce(args: argparse.Namespace, out=None, err=None) -> int:
         from d2rl.tracking import prepare_store
 
         prepare_store(plan.tracking_uri, plan.experiment)
+        plan = make_plan(args)  # again, under the lock: a sweep that ended meanwhile may have finished some runs
     except ConfigError as e:
         lock.release()
         print(f"d2rl-sweep reproduce: error: {e}", file=err)
@@ -99,6 +97,8 @@ def reproduce(args: argparse.Namespace, out=None, err=None) -> int:
 
 def _sweep(plan: Plan, args: argparse.Namespace, root, lock: SweepLock, out, err) -> int:
     """Launch under the lock, then report what the store holds for the plan."""
+    if not plan.units:
+        return _nothing_to_run(plan, out)
     print_plan(plan, out=out, detail=False)
     for note in lock.notes:
         print(note, file=out)
@@ -138,6 +138,14 @@ def _sweep(plan: Plan, args: argparse.Namespace, root, lock: SweepLock, out, err
         if unfinished and not failed and not errors:
             print(f"{unfinished} runs did not finish (see {plan.results / 'ray'})", file=out)
         return EXIT_FAILED_RUNS
+    return EXIT_OK
+
+
+def _nothing_to_run(plan: Plan, out) -> int:
+    print_plan(plan, out=out, detail=False)
+    print("nothing to run: every run of the selection is FINISHED in MLflow", file=out)
+    if plan.stale:  # their new runs finished in a sweep that died before it could tag them
+        _supersede(plan, store.runs_by_hash(plan.tracking_uri, plan.experiment) or {}, out)
     return EXIT_OK
 
 

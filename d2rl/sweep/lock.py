@@ -1,6 +1,6 @@
 """One sweep at a time per (tracking store, artifact): two sweeps of one artifact would retire each other's runs.
 
-The lock is a file `<store's checkpoint folder>/locks/<artifact>.lock` held with `flock` for the sweep's life and
+The lock is a file `<results>/locks/<store key>/<artifact>.lock` held with `flock` for the sweep's life and
 naming its holder (pid, host, start time). The kernel drops the flock when the holder dies, so a lock left by a
 killed sweep on this host is taken over; a lock file written on another host (a shared results folder) whose
 flock is free is refused, since its process cannot be checked from here.
@@ -31,6 +31,9 @@ class SweepLock:
         try:
             for name in self.artifacts:
                 self.held.append(self._take(name))
+        except OSError as e:
+            self.release()
+            raise ConfigError(f"cannot write the sweep lock in {str(self.folder)!r} ({e.strerror or e})") from None
         except BaseException:
             self.release()
             raise
