@@ -374,3 +374,33 @@ def test_cli_exits_2_on_a_bad_rwrl_id(spec, part, tmp_path, monkeypatch, capsys)
 def test_bad_challenge_values_refused(bad):
     with pytest.raises(ConfigError, match=next(iter(bad))):
         Challenge(**bad)
+
+
+def test_action_repeat_runs_the_pipeline_every_control_step():
+    """With repeat 2 the delays count control steps, as the suite's do: two steps of repeat 1 are one of repeat 2."""
+    acts = _actions(30)
+    c = Challenge(reward_delay=3, obs_delay=2)
+    one, two = RWRLEnv(CART, 0, c), RWRLEnv(CART, 0, c, action_repeat=2)
+    one.reset(seed=0), two.reset(seed=0)
+    for a in acts:
+        o2, r2, *_ = two.step(a)
+        r1 = one.step(a)[1]
+        o1, r, *_ = one.step(a)
+        np.testing.assert_array_equal(o2, o1)
+        assert r2 == pytest.approx(r1 + r)
+
+
+@pytest.mark.slow
+def test_train_end_to_end_is_reproducible_on_rwrl(tmp_path):
+    from d2rl.config import RunConfig
+    from d2rl.tracking import MemorySink
+    from d2rl.train import train
+
+    cfg = RunConfig(algo="td3", env="rwrl:cartpole-swingup-medium", policy_arch="d2rl", policy_depth=2,
+                    q_arch="d2rl", q_depth=2, policy_width=16, q_width=16, seeds=(0, 1), steps=400,
+                    eval_every=200, eval_episodes=1, hp=(("batch_size", 32), ("start_steps", 100)))
+    a, b = MemorySink(), MemorySink()
+    train(cfg, a, ckpt_dir=tmp_path / "a", progress=False)
+    train(cfg, b, ckpt_dir=tmp_path / "b", progress=False)
+    ca, cb = ([s.curve(k, "eval/return") for k in sorted(s.metrics)] for s in (a, b))
+    assert ca == cb and [s for s, _ in ca[0]] == [200, 400] and ca[0] != ca[1]
