@@ -383,11 +383,18 @@ def test_action_repeat_runs_the_pipeline_every_control_step():
     one, two = RWRLEnv(CART, 0, c), RWRLEnv(CART, 0, c, action_repeat=2)
     one.reset(seed=0), two.reset(seed=0)
     for a in acts:
-        o2, r2, *_ = two.step(a)
+        o2, r2, _, _, info = two.step(a)
         r1 = one.step(a)[1]
         o1, r, *_ = one.step(a)
         np.testing.assert_array_equal(o2, o1)
-        assert r2 == pytest.approx(r1 + r)
+        assert r2 == pytest.approx(r1 + r) and info["env_steps"] == 2
+
+
+def test_env_steps_when_an_episode_ends_inside_a_repeat():
+    env = RWRLEnv(CART, 0, Challenge(), action_repeat=3)
+    env.reset(seed=0)
+    infos = [env.step(a)[4] for a in _actions(env.max_episode_steps)]  # 334 decisions: 333 x 3 + 1
+    assert infos[-1]["env_steps"] == 1000 % 3 and all(i["env_steps"] == 3 for i in infos[:-1])
 
 
 @pytest.mark.slow

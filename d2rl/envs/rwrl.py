@@ -337,15 +337,16 @@ class RWRLEnv(DMCEnv):
 
     def step(self, action):
         """Every effect runs at every control step (an action repeat R counts as R steps of the suite's)."""
-        total = 0.0
+        total, n = 0.0, 0
         for _ in range(self._repeat):
             a = self._action(action)
             ts = self._env.step(a if self._identity else a * self._scale + self._offset)
             total += self._rew_delay(ts.reward or 0.0)
             obs = self._observation(self._flat(ts.observation))
+            n += 1
             if ts.last():
                 break
         last = ts.last()
         terminated = last and ts.discount == 0.0
-        return obs, float(total), terminated, last and not terminated, {}
+        return obs, float(total), terminated, last and not terminated, {"env_steps": n}
 
