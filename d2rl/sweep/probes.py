@@ -84,6 +84,8 @@ def gcs_answers(address: str, timeout: float) -> str | None:
             if said is None:
                 return f"no answer from a Ray GCS within {timeout:g}s"
             child.wait(timeout=CHILD_START_S)
+        except subprocess.TimeoutExpired:  # it closed its output but lives on
+            return f"no answer from a Ray GCS within {timeout:g}s"
         finally:
             if child.poll() is None:  # overran, or this call was interrupted: end its whole session
                 with suppress(ProcessLookupError):
@@ -101,7 +103,7 @@ def gcs_answers(address: str, timeout: float) -> str | None:
 
 
 def _read_until_eof(fd: int, start_s: float, timeout: float) -> str | None:
-    """The child's stdout up to its end; None if it is not "ready" within `start_s` or silent `timeout` after."""
+    """The child's stdout up to its end; None if it is not "ready" within `start_s`, or not ended `timeout` after."""
     text, deadline, ready = b"", time.monotonic() + start_s, False
     while True:
         left = deadline - time.monotonic()
