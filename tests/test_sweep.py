@@ -89,9 +89,14 @@ def test_bad_arguments_exit_2(argv, capsys):
 
 
 def test_refuses_unbuilt_before_launch(tmp_path):
-    rc, out, err = _run(["--figure", "5", "--profile", "smoke"], tmp_path)
-    assert rc == 2 and "figure5 cannot run yet" in err
-    for piece in ("'fetch'", "'ddpg_her'", "'hiro'", "'robosuite'"):
+    """An artifact with pieces not built yet is refused before launch, listing each missing piece."""
+    refused = [n for n in E.names() if n.startswith("figure") and E.load(n).missing("smoke")]
+    if not refused:
+        pytest.skip("every figure can be built now")
+    name = refused[0]
+    rc, out, err = _run(["--figure", name[len("figure"):], "--profile", "smoke"], tmp_path)
+    assert rc == 2 and f"{name} cannot run yet" in err
+    for piece in E.load(name).missing("smoke"):
         assert piece in err
     assert not (tmp_path / "results" / "ray").exists()
 
