@@ -88,7 +88,7 @@ def run_sb3(env: str, seed: int, s: dict) -> list[tuple]:
     class Eval(BaseCallback):
         def _on_step(self) -> bool:
             if self.num_timesteps % s["eval_every"] == 0:
-                mean, _ = evaluate(_SB3Policy(self.model), eval_envs, s["eval_episodes"], torch.device("cpu"))
+                mean, *_ = evaluate(_SB3Policy(self.model), eval_envs, s["eval_episodes"], torch.device("cpu"))
                 rows.append((SB3, env, seed, int(self.num_timesteps), float(mean[0])))
             return True
 

@@ -102,7 +102,7 @@ def random_baseline(cfg: RunConfig, n_points: int) -> tuple[np.ndarray, np.ndarr
     for row in eval_envs:
         for e in row:
             e.close()
-    return np.stack([m for m, _ in stats], 1), np.stack([s for _, s in stats], 1)
+    return np.stack([m for m, _, _ in stats], 1), np.stack([s for _, s, _ in stats], 1)
 
 
 def pooled(means: np.ndarray, sds: np.ndarray) -> tuple[float, float]:

@@ -11,7 +11,6 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-ALGOS = ("sac", "td3", "ddpg", "curl")
 OBS_KINDS = ("states", "pixels")
 DEVICES = ("cpu", "cuda")
 RENDER_QUALITIES = ("fast", "paper")
@@ -27,7 +26,7 @@ class RunConfig:
     """Everything that decides what a training run computes (and nothing that only says where it logs)."""
 
     algo: str = "sac"
-    """Agent: one of ALGOS."""
+    """Agent: one of d2rl.agents.ALGOS."""
     env: str = "gym:Pendulum-v1"
     """Environment spec: `gym:<Gymnasium id>` or `dmc:<domain>-<task>` (see d2rl.envs)."""
     obs: str = "states"

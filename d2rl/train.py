@@ -5,7 +5,8 @@ One iteration is the algorithm box of an off-policy actor-critic paper:
     act           uniform random during the start steps, else the exploring policy
     step envs     one agent decision per member (= action-repeat environment steps); finished episodes restart
     store         the transition goes into every member's own replay
-    update        `updates_per_step` gradient updates once the replay holds a batch
+    update        `updates_per_step` gradient updates once the replay holds a batch (HER: `updates_per_cycle`
+                  after every `episodes_per_cycle` episodes)
     log           every LOG_EVERY steps: mean losses per member (a non-finite one fails that member)
     evaluate      every `eval_every` steps: deterministic return, srank, then a checkpoint
 
@@ -53,6 +54,10 @@ class Members:
     srank_rngs: list[np.random.Generator]
     repeat: int
     """Environment steps per agent decision."""
+    episode_steps: int
+    """Agent decisions per episode by the env's time limit (0: none); HER's update cycles count episodes in it."""
+    hindsight: bool = False
+    """The replay relabels goals (a goal-conditioned algorithm): transitions carry the goal each step achieved."""
 
     @property
     def K(self) -> int:
@@ -103,9 +108,17 @@ class Clock:
         self.seconds[self._phase] += time.perf_counter() - self._t0
 
 
-def make_replay(cfg: RunConfig, hp: Any, obs_shape: tuple[int, ...], act_dim: int, repeat: int = 1):
-    """One packed replay of K member buffers, no larger than the run's number of agent decisions."""
+def make_replay(cfg: RunConfig, hp: Any, obs_shape: tuple[int, ...], act_dim: int, repeat: int = 1,
+                env: Any = None):
+    """One packed replay of K member buffers, no larger than the run's number of agent decisions.
+
+    A goal-conditioned algorithm gets the hindsight replay, which relabels with ``env.compute_reward``."""
     capacity = max(1, min(hp.buffer_size, math.ceil(cfg.steps / repeat)))
+    if agents.goal_conditioned(cfg.algo):
+        from d2rl.replay_her import HERReplay
+
+        return HERReplay(len(cfg.seeds), capacity, obs_shape[0], env.goal_dim, act_dim, list(cfg.seeds),
+                         env.compute_reward, replay_k=hp.replay_k, device=cfg.device)
     if cfg.obs == "pixels":
         from d2rl.replay_pixels import FrameReplay
 
@@ -133,15 +146,18 @@ def build(cfg: RunConfig) -> Members:
     train_envs = [make_env(s) for s in seeds]
     parallel = cfg.eval_episodes if cfg.obs == "states" else 1  # pixels: one renderer per member
     eval_envs = [[make_env(eval_seed(s, e)) for e in range(parallel)] for s in seeds]
-    repeat = int(envs.describe(cfg.env, **env_kwargs(cfg))["env_action_repeat"])
+    about = envs.describe(cfg.env, **env_kwargs(cfg))
+    repeat = int(about["env_action_repeat"])
     obs_shape = train_envs[0].observation_space.shape
     act_dim = train_envs[0].action_space.shape[0]
     with torch.random.fork_rng(devices=[]):
         agent = agents.make(cfg, obs_shape, act_dim)
-    return Members(cfg=cfg, hp=hp, agent=agent, replay=make_replay(cfg, hp, obs_shape, act_dim, repeat),
+    return Members(cfg=cfg, hp=hp, agent=agent,
+                   replay=make_replay(cfg, hp, obs_shape, act_dim, repeat, env=train_envs[0]),
                    train_envs=train_envs, eval_envs=eval_envs,
                    action_rngs=[np.random.default_rng([s, 0xAC7]) for s in seeds],
-                   srank_rngs=[np.random.default_rng([s, 0x5A2]) for s in seeds], repeat=repeat)
+                   srank_rngs=[np.random.default_rng([s, 0x5A2]) for s in seeds], repeat=repeat,
+                   episode_steps=int(about["env_max_episode_steps"]), hindsight=agents.goal_conditioned(cfg.algo))
 
 
 def run_params(m: Members) -> dict[str, Any]:
@@ -231,7 +247,7 @@ def _loop(m: Members, sink: Sink, run_ids: list[str], step: int, resets: int, ck
             transition = step_envs(m, p, act, sink)
             store(m, transition)
         with clock("update"):
-            update(m, p)
+            update(m, p, prev)
         with clock("log"):
             if _crossed(prev, p.step, LOG_EVERY) or p.step >= cfg.steps:
                 log_train(m, p, sink, bar)
@@ -297,9 +313,12 @@ def step_envs(m: Members, p: Progress, act: np.ndarray, sink: Sink) -> dict[str,
     K, step = m.K, p.step + m.repeat  # the environment step this decision reaches
     next_obs, reached = np.empty_like(p.obs), np.empty_like(p.obs)
     rew, term = np.zeros(K, np.float32), np.zeros(K, np.float32)
+    achieved = []  # goal-conditioned envs: the goal achieved by each member's step (hindsight replay)
     for k, env in enumerate(m.train_envs):
         o, r, te, tr, info = env.step(act[k])
         rew[k], term[k], reached[k] = r, float(te), o
+        if m.hindsight:
+            achieved.append(info["achieved_goal"])
         p.ep_ret[k] += r
         p.ep_len[k] += info.get("env_steps", m.repeat)  # environment steps (the last decision may end early)
         if te or tr:
@@ -309,6 +328,8 @@ def step_envs(m: Members, p: Progress, act: np.ndarray, sink: Sink) -> dict[str,
             o, _ = env.reset()
         next_obs[k] = o
     transition = {"obs": p.obs, "act": act, "rew": rew, "next_obs": reached, "term": term, "first": p.first}
+    if achieved:
+        transition["next_achieved"] = np.stack(achieved)
     p.obs, p.first, p.step = next_obs, p.ep_len == 0, step
     return transition
 
@@ -316,18 +337,32 @@ def step_envs(m: Members, p: Progress, act: np.ndarray, sink: Sink) -> dict[str,
 def store(m: Members, t: dict[str, np.ndarray]) -> None:
     """Add one transition per member to the packed replay."""
     as_t = lambda x: torch.as_tensor(x, device=m.device)
+    goals = {"next_achieved": t["next_achieved"]} if "next_achieved" in t else {}
     m.replay.add(as_t(t["obs"]), as_t(t["act"]), as_t(t["rew"]), as_t(t["next_obs"]), as_t(t["term"]),
-                 first=t["first"])
+                 first=t["first"], **goals)
 
 
-def update(m: Members, p: Progress) -> None:
-    """`updates_per_step` gradient updates once the replay holds a batch (and, for an algorithm that waits,
-    after the start steps); the last update's metrics are summed for the next train log."""
+def updates_due(m: Members, prev: int, step: int) -> int:
+    """Gradient updates after the decision that moved from `prev` to `step` environment steps.
+
+    `updates_per_step` after every decision; an algorithm with update cycles (HER: `updates_per_cycle` after every
+    `episodes_per_cycle` episodes) updates only when a cycle's last episode ends."""
+    hp = m.hp
+    if not hasattr(hp, "updates_per_cycle"):
+        return hp.updates_per_step
+    cycle = hp.episodes_per_cycle * max(1, m.episode_steps) * m.repeat
+    return hp.updates_per_cycle if _crossed(prev, step, cycle) else 0
+
+
+def update(m: Members, p: Progress, prev: int) -> None:
+    """The updates due once the replay holds a batch (and, for an algorithm that waits, after the start steps);
+    the last update's metrics are summed for the next train log."""
     hp = m.hp
     start = agents.start_env_steps(hp, m.repeat)
-    if m.replay.size < hp.batch_size or not (getattr(hp, "update_during_start", True) or p.step > start):
+    n = updates_due(m, prev, p.step)
+    if not n or m.replay.size < hp.batch_size or not (getattr(hp, "update_during_start", True) or p.step > start):
         return
-    for _ in range(hp.updates_per_step):
+    for _ in range(n):
         out = m.agent.update(m.replay.sample(hp.batch_size))
     for name, v in out.items():
         p.acc[name] = p.acc[name] + v if name in p.acc else v.clone()
@@ -359,11 +394,13 @@ def evaluate_members(m: Members, p: Progress) -> tuple[np.ndarray, np.ndarray, d
     for k in range(m.K):
         if k not in p.failed and not _weights_finite(m.agent, k):
             p.failed[k] = f"non-finite weights at step {p.step}"
-    mean, sd = evaluate(m.agent, m.eval_envs, m.cfg.eval_episodes, m.device)
+    mean, sd, success = evaluate(m.agent, m.eval_envs, m.cfg.eval_episodes, m.device)
     try:
         sr = srank_batch(m.agent, m.replay, m.cfg.srank_samples, m.srank_rngs)
     except torch.linalg.LinAlgError:  # a failed member's NaN features: no srank point for anyone this time
         sr = {}
+    if np.isfinite(success).all():  # the env reports is_success (Fetch)
+        sr = {"eval/success": success, **sr}
     return mean, sd, sr
 
 
@@ -381,8 +418,10 @@ def log_eval(m: Members, p: Progress, sink: Sink, scores: tuple, bar: Any) -> No
         bar.set_postfix(eval=f"{p.last_eval:.1f}")
 
 
-def evaluate(agent: Any, eval_envs: list[list], episodes: int, device: torch.device) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and SD of the deterministic policy's return over ``episodes`` episodes, per member.
+def evaluate(agent: Any, eval_envs: list[list], episodes: int,
+             device: torch.device) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and SD of the deterministic policy's return over ``episodes`` episodes, and its success rate (the
+    mean of ``info["is_success"]`` at each episode's last step; NaN where the env reports none), per member.
 
     Member k has P = ``len(eval_envs[k])`` environments that run side by side, so one batched policy call
     serves all K x P episodes of a step (from states P = episodes: evaluation costs about one episode of
@@ -392,6 +431,7 @@ def evaluate(agent: Any, eval_envs: list[list], episodes: int, device: torch.dev
     K, P = len(eval_envs), len(eval_envs[0])
     quota = [episodes // P + (e < episodes % P) for e in range(P)]
     returns: list[list[float]] = [[] for _ in range(K)]
+    successes: list[list[float]] = [[] for _ in range(K)]
     done = np.zeros((K, P), dtype=int)
     ep_ret = np.zeros((K, P))
     obs = [[env.reset()[0] for env in row] for row in eval_envs]
@@ -403,17 +443,18 @@ def evaluate(agent: Any, eval_envs: list[list], episodes: int, device: torch.dev
             for e, env in enumerate(eval_envs[k]):
                 if done[k, e] >= quota[e]:
                     continue
-                o, r, term, trunc, _ = env.step(act[k, e])
+                o, r, term, trunc, info = env.step(act[k, e])
                 ep_ret[k, e] += r
                 obs[k][e] = o
                 if term or trunc:
                     returns[k].append(ep_ret[k, e])
+                    successes[k].append(float(info.get("is_success", np.nan)))
                     ep_ret[k, e] = 0.0
                     done[k, e] += 1
                     if done[k, e] < quota[e]:
                         obs[k][e] = env.reset()[0]
     arr = np.array(returns)
-    return arr.mean(1), arr.std(1)
+    return arr.mean(1), arr.std(1), np.array(successes).mean(1)
 
 
 @torch.no_grad()

@@ -46,6 +46,12 @@ def validate(cfg: RunConfig) -> RunConfig:
         raise ConfigError(f"obs 'pixels' needs algo 'curl', got {cfg.algo!r}; for {cfg.algo!r} use obs 'states'")
     if cfg.algo == "curl" and cfg.obs != "pixels":
         raise ConfigError("algo 'curl' learns from pixels; pass obs 'pixels'")
+    family = cfg.env.split(":", 1)[0]
+    if agents.goal_conditioned(cfg.algo) and family not in envs.GOAL_FAMILIES:
+        flat = [a for a in agents.ALGOS if not agents.goal_conditioned(a) and a != "curl"]
+        raise ConfigError(f"algo {cfg.algo!r} uses hindsight replay and needs goals, which {cfg.env!r} has not; "
+                          f"goal-conditioned families: {', '.join(envs.GOAL_FAMILIES)} (e.g. fetch:FetchReach-v4), "
+                          f"or a goal-less algorithm: {', '.join(flat)}")
     hp = agents.hp_class(cfg.algo).resolve(cfg.hp_dict)  # unknown hyperparameter names fail here
     for name in POSITIVE_HP:
         if hasattr(hp, name):

@@ -3,7 +3,8 @@ name: figure7
 kind: figure
 title: "Fetch with DDPG+HER (appendix): baseline vs D2RL"
 claims: [9]
-metric: eval/return
+metric: eval/success   # the paper's Fetch panels plot success rate
+metrics: [eval/success, eval/return]
 envs:
   - fetch:FetchPickAndPlace-v4
   - fetch:FetchPush-v4
@@ -16,7 +17,7 @@ treatment: DDPG-HER-D2RL
 hyperparameters:
   - algo: ddpg_her
     source: "Andrychowicz et al. 2017 (HER) with DDPG, as in openai/baselines her and TianhongDai/hindsight-experience-replay: 3 hidden layers of 256, lr 1e-3, polyak 0.95, gamma 0.98, 'future' strategy k 4, noise 0.2, random eps 0.3, action L2 1.0, 40 updates per 2-episode cycle"
-    note: "names to be checked against the agent's hyperparameter dataclass when ddpg_her is built"
+    note: "names are DDPGHERParams' (d2rl/agents/ddpg_her.py); its other fields (normaliser clips 200 and 5, eps 0.01, Xavier init) are baselines' too"
     values: {batch_size: 256, lr_policy: 1.0e-3, lr_q: 1.0e-3, gamma: 0.98, tau: 0.05, exploration_noise: 0.2,
              random_eps: 0.3, action_l2: 1.0, replay_k: 4, buffer_size: 1000000, updates_per_cycle: 40,
              episodes_per_cycle: 2}
@@ -29,20 +30,22 @@ profiles:
     eval_episodes: 10
     start_steps: null
   quick:
-    note: "12 members x 15k steps; HER updates 0.4 per step: ~ 72k member-updates"
+    note: "pipeline check: 12 members x 15k steps, 40 updates per 100 steps (~72k member-updates); Push, PickAndPlace and Slide need about 1M+ steps with one worker (wave2-agents-envs.md), so these curves stay near 0 success"
     steps: 15000
     seeds: [0, 1]
     width: 64
-    eval_every: 5000
+    eval_every: 1500
     eval_episodes: 5
-    start_steps: 1000
+    start_steps: null          # the algorithm's value (0: random_eps explores from the start, as baselines)
   smoke:
+    note: "plumbing check only"
     steps: 600
     seeds: [0]
     width: 32
     eval_every: 300
     eval_episodes: 2
-    start_steps: 200
+    start_steps: null
 notes:
-  - "Success rate is the natural metric for Fetch; the paper plots returns. Both are to be logged when the fetch family exists."
+  - "Success (is_success at the last step of an evaluation episode, eval/success) is what the figure plots; eval/return is logged beside it."
+  - "The update schedule is HER's in environment steps: 40 updates after every 2 episodes (100 steps), then one Polyak step of the targets (polyak 0.95 = tau 0.05)."
   - "Fetch Slide HER runs are shared with Figure 5's panel (same config, same config_hash) when the profiles agree (paper: 1M both)."

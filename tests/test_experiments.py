@@ -121,10 +121,10 @@ def test_quick_budgets_fit_the_machine(arts):
 
 
 def test_missing_names_unbuilt_pieces(arts):
-    for name in ("figure2", "figure3", "figure4", "figure6a", "figure6b", "table2", "table3"):
+    for name in ("figure2", "figure3", "figure4", "figure6a", "figure6b", "figure7", "table2", "table3"):
         assert arts[name].missing("smoke") == [], name
     text = "\n".join(arts["figure5"].missing("paper"))
-    for piece in ("'fetch'", "'manip'", "'antmaze'", "'robosuite'", "'ddpg_her'", "'hiro'"):
+    for piece in ("'antmaze'", "'robosuite'", "'hiro'"):
         assert piece in text
 
 
@@ -165,9 +165,9 @@ def test_unknown_and_missing_profile(tmp_path, arts):
 
 
 def test_evidence_is_an_optional_profile(tmp_path, arts):
-    """No file declares `evidence` yet and all load; one that declares it gets its trials; `paper` stays required."""
+    """A file without `evidence` loads; one that declares it gets its trials; `paper` stays required."""
     assert "evidence" in E.PROFILES and "evidence" not in E.REQUIRED_PROFILES
-    assert all("evidence" not in a.profiles for a in arts.values())
+    assert "evidence" not in arts["figure2"].profiles
     with pytest.raises(ConfigError, match="unknown profile 'evidence' for figure2; valid profiles: paper, quick"):
         arts["figure2"].trials("evidence")
 

@@ -247,7 +247,8 @@ def test_evaluate_runs_each_episode_once_side_by_side(parallel, episodes):
 
     envs_ = [[_CountingEnv(4) for _ in range(parallel)] for _ in range(2)]
     pol = _Policy()
-    mean, sd = evaluate(pol, envs_, episodes, torch.device("cpu"))
+    mean, sd, success = evaluate(pol, envs_, episodes, torch.device("cpu"))
+    assert np.isnan(success).all()  # these envs report no is_success
     quota = [episodes // parallel + (e < episodes % parallel) for e in range(parallel)]
     expected = np.mean([i for q in quota for i in range(q)])
     np.testing.assert_allclose(mean, [expected, expected])

@@ -8,15 +8,18 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from d2rl.config import ALGOS, ConfigError, HParams, RunConfig
+from d2rl.config import ConfigError, HParams, RunConfig
 
 _REGISTRY: dict[str, str] = {
     "sac": "d2rl.agents.sac:SAC",
     "td3": "d2rl.agents.td3:TD3",
     "ddpg": "d2rl.agents.td3:DDPG",
     "curl": "d2rl.agents.curl:CURL",
+    "ddpg_her": "d2rl.agents.ddpg_her:DDPGHER",
+    "sac_her": "d2rl.agents.sac:SACHER",
 }
-assert set(_REGISTRY) == set(ALGOS)
+ALGOS = tuple(_REGISTRY)
+"""The algorithms that can run: a new one is its module and one row above."""
 
 
 def agent_class(algo: str) -> Any:
@@ -28,6 +31,11 @@ def agent_class(algo: str) -> Any:
 
 def hp_class(algo: str) -> type[HParams]:
     return agent_class(algo).Params
+
+
+def goal_conditioned(algo: str) -> bool:
+    """The algorithm learns from hindsight replay on a goal-conditioned env (`envs.GOAL_FAMILIES`)."""
+    return bool(getattr(agent_class(algo), "goal_conditioned", False))
 
 
 def make(cfg: RunConfig, obs_shape: tuple[int, ...], act_dim: int) -> Any:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from d2rl.agents.common import DeterministicActor, EnsembleQ, MemberNoise, adam, polyak, trunk_sranks
+from d2rl.agents.common import DeterministicActor, EnsembleQ, MemberNoise, adam, check_init, polyak, trunk_sranks
 from d2rl.config import HParams, RunConfig
 from d2rl.nets import seeded_members
 
@@ -55,12 +55,17 @@ class DDPGHERParams(HParams):
     """Normalised inputs are clipped to ±clip_norm (baselines normalizer: default_clip_range 5)."""
     norm_eps: float = 0.01
     """Smallest standard deviation of the input normaliser (baselines normalizer: eps 1e-2)."""
+    init: str = "xavier"
+    """Trunk initialisation: baselines' her nets use Xavier-uniform weights and zero biases (tf xavier_initializer)."""
     start_steps: int = 0
     """Uniform-random steps before the policy acts (baselines: none; random_eps explores from the start)."""
     updates_per_step: int = 1
     """Unused by the cycle schedule; kept so the generic loop's contract holds."""
     update_during_start: bool = True
     """Updates may start as soon as a batch is stored (baselines: after the first cycle)."""
+
+    def __post_init__(self) -> None:
+        check_init(self.init)
 
 
 class Normalizer(nn.Module):
@@ -103,11 +108,12 @@ class DDPGHER:
         hp = self.hp
         self.norm = Normalizer(self.K, obs_dim, hp.norm_eps, hp.clip_norm).to(self.device)
         self.actor = seeded_members(
-            lambda m: DeterministicActor(cfg.policy_arch, obs_dim, act_dim, cfg.policy_depth, cfg.policy_width, m),
+            lambda m: DeterministicActor(cfg.policy_arch, obs_dim, act_dim, cfg.policy_depth, cfg.policy_width, m,
+                                         hp.init),
             self.seeds, salt=1,
         ).to(self.device)
         self.q = seeded_members(
-            lambda m: EnsembleQ(cfg.q_arch, obs_dim + act_dim, cfg.q_depth, cfg.q_width, m, n=1),
+            lambda m: EnsembleQ(cfg.q_arch, obs_dim + act_dim, cfg.q_depth, cfg.q_width, m, n=1, init=hp.init),
             self.seeds, salt=2,
         ).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)

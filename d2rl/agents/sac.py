@@ -61,7 +61,7 @@ class SAC:
     Params = SACParams
 
     def __init__(self, cfg: RunConfig, obs_dim: int, act_dim: int):
-        self.cfg, self.hp = cfg, SACParams.resolve(cfg.hp_dict)
+        self.cfg, self.hp = cfg, self.Params.resolve(cfg.hp_dict)
         self.seeds = list(cfg.seeds)
         self.K, self.act_dim = len(self.seeds), act_dim
         self.device = torch.device(cfg.device)
@@ -158,3 +158,18 @@ class SAC:
         self.q_opt.load_state_dict(sd["q_opt"])
         self.alpha_opt.load_state_dict(sd["alpha_opt"])
         self.noise.load(sd["noise"])
+
+
+@dataclass(frozen=True)
+class SACHERParams(SACParams):
+    """SAC with hindsight replay on the goal-conditioned tasks (the paper's Figure 5 puts SAC on Fetch)."""
+
+    replay_k: int = 4
+    """HER "future" relabelling: a sampled goal is replaced with probability 1 - 1/(1 + k) (HER's 4)."""
+
+
+class SACHER(SAC):
+    """SAC over a hindsight replay (d2rl.replay_her): the agent is SAC's, only the replay differs."""
+
+    Params = SACHERParams
+    goal_conditioned = True

@@ -2,7 +2,9 @@
 
 A spec is `<family>:<id>`: `gym:HalfCheetah-v5` (any registered Gymnasium id) or
 `dmc:cheetah-run` (our own wrapper over `dm_control.suite`) or `rwrl:walker-walk-easy` (the Real-World RL
-suite's combined challenge easy, medium or hard over a dm_control task: d2rl.envs.rwrl). Every env takes actions in
+suite's combined challenge easy, medium or hard over a dm_control task: d2rl.envs.rwrl) or `fetch:FetchReach-v4`
+(gymnasium-robotics, goal-conditioned: d2rl.envs.fetch) or `manip:reach_site_features` (dm_control's Jaco arm
+tasks: d2rl.envs.manip). Every env takes actions in
 [-1, 1] (rescaled to its bounds), gives flat float32 state observations or uint8 pixel stacks
 `[3 * frame_stack, H, W]` (newest frame last), and seeds its first `reset()` from `seed`.
 
@@ -27,10 +29,13 @@ import gymnasium as gym
 
 from d2rl.config import OBS_KINDS, RENDER_QUALITIES, ConfigError
 
-FAMILIES = ("gym", "dmc", "rwrl")
-"""Families that `make` builds (`rwrl:<domain>-<task>-<level>`: d2rl.envs.rwrl)."""
-PLANNED_FAMILIES = ("fetch", "antmaze", "manip", "robosuite")
-"""Families the paper needs (Figures 5, 7) that are declared but not built yet."""
+FAMILIES = ("gym", "dmc", "rwrl", "fetch", "manip")
+"""Families that `make` builds (`rwrl:<domain>-<task>-<level>`: d2rl.envs.rwrl; `fetch:<task>-v4`: d2rl.envs.fetch;
+`manip:<task>`: dm_control's Jaco tasks, d2rl.envs.manip)."""
+GOAL_FAMILIES = ("fetch",)
+"""Families whose observations end with a desired goal and whose envs report the achieved goal (hindsight replay)."""
+PLANNED_FAMILIES = ("antmaze", "robosuite")
+"""Families the paper needs (Figure 5) that are declared but not built yet."""
 
 
 class NotBuildable(ConfigError):
@@ -142,6 +147,52 @@ def _rwrl_about(env_id: str) -> dict[str, Any]:
     return {**_dmc_about(env_id.rsplit("-", 1)[0]), **rwrl.describe(env_id)}
 
 
+def _states_only(spec: str, obs: str) -> None:
+    if obs == "pixels":
+        raise ConfigError(f"obs 'pixels' is not supported for {spec!r}; use obs 'states'")
+
+
+def _fetch_check(env_id: str, obs: str) -> None:
+    from d2rl.envs.fetch import parse_id
+
+    parse_id(env_id)
+    _states_only(f"fetch:{env_id}", obs)
+
+
+def _fetch_make(env_id: str, seed: int, obs: str, repeat: int, **_: Any) -> gym.Env:
+    from d2rl.envs.fetch import FetchEnv
+
+    return FetchEnv(env_id, seed, action_repeat=repeat)
+
+
+def _fetch_about(env_id: str) -> dict[str, Any]:
+    from d2rl.envs import fetch
+
+    return {"env_version": fetch.VERSION, "env_backend": f"gymnasium-robotics=={fetch.package_version()}",
+            "limit": fetch.max_episode_steps(env_id), "env_gym_id": fetch.parse_id(env_id)}
+
+
+def _manip_check(env_id: str, obs: str) -> None:
+    from d2rl.envs.manip import parse_id
+
+    parse_id(env_id)
+    _states_only(f"manip:{env_id}", obs)
+
+
+def _manip_make(env_id: str, seed: int, obs: str, repeat: int, **_: Any) -> gym.Env:
+    from d2rl.envs.manip import ManipEnv
+
+    return ManipEnv(env_id, seed, action_repeat=repeat)
+
+
+def _manip_about(env_id: str) -> dict[str, Any]:
+    from d2rl.envs.dmc import dm_control_version
+    from d2rl.envs.manip import max_episode_steps
+
+    version = dm_control_version()
+    return {"env_version": version, "env_backend": f"dm-control=={version}", "limit": max_episode_steps(env_id)}
+
+
 @dataclass(frozen=True)
 class Family:
     """How one family is checked (registry lookup only), built and described (its version and time limit)."""
@@ -158,6 +209,8 @@ FAMILY_TABLE: dict[str, Family] = {
     "gym": Family(_gym_check, _gym_make, _gym_about),
     "dmc": Family(_dmc_check, _dmc_make, _dmc_about),
     "rwrl": Family(_rwrl_check, _rwrl_make, _rwrl_about),
+    "fetch": Family(_fetch_check, _fetch_make, _fetch_about),
+    "manip": Family(_manip_check, _manip_make, _manip_about),
 }
 """A new family: its module under d2rl/envs/, three small functions above and a row here."""
 assert set(FAMILY_TABLE) == set(FAMILIES), "FAMILIES and FAMILY_TABLE must name the same families"
@@ -252,6 +305,7 @@ def describe(
 
 __all__ = [
     "FAMILIES",
+    "GOAL_FAMILIES",
     "PLANNED_FAMILIES",
     "FAMILY_TABLE",
     "RENDER_QUALITIES",

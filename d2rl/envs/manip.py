@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+from functools import cache
 from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before dm_control picks its GL backend
@@ -37,6 +38,7 @@ def _load(env_id: str, seed: int):
     return manipulation.load(parse_id(env_id), seed=seed)
 
 
+@cache
 def max_episode_steps(env_id: str) -> int:
     env = _load(env_id, 0)
     try:

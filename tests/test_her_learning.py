@@ -1,0 +1,39 @@
+"""Learning checks on FetchReach: DDPG+HER and SAC+HER with D2RL reach a high evaluation success.
+
+Public DDPG+HER runs reach 100% test success on FetchReach after about 2,000 environment steps with one
+worker (wave2-agents-envs.md); a uniform-random policy succeeds in well under 10% of episodes.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from d2rl.config import RunConfig
+from d2rl.tracking import MemorySink
+from d2rl.train import train
+
+
+def _success(algo: str, steps: int, **hp) -> list[float]:
+    cfg = RunConfig(algo=algo, env="fetch:FetchReach-v4", seeds=(0,), steps=steps, eval_every=500,
+                    eval_episodes=10, policy_arch="d2rl", q_arch="d2rl", policy_depth=4, q_depth=4,
+                    policy_width=256, q_width=256).replace(hp=hp)
+    sink = MemorySink()
+    out = train(cfg, sink, progress=False)
+    assert out[0]["status"] == "FINISHED"
+    return [v for _, v in sink.curve(0, "eval/success")]
+
+
+@pytest.mark.slow
+def test_ddpg_her_d2rl_learns_fetch_reach():
+    curve = _success("ddpg_her", 4000)
+    print("DDPG+HER D2RL-4 FetchReach success every 500 steps:", curve)
+    assert curve[0] <= 0.2  # it starts near random
+    assert max(curve) >= 0.9 and sum(curve[-2:]) / 2 >= 0.9, curve
+
+
+@pytest.mark.slow
+def test_sac_her_d2rl_learns_fetch_reach():
+    curve = _success("sac_her", 4000, start_steps=500)
+    print("SAC+HER D2RL-4 FetchReach success every 500 steps:", curve)
+    assert curve[0] <= 0.2
+    assert max(curve) >= 0.9 and sum(curve[-2:]) / 2 >= 0.9, curve
