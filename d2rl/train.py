@@ -236,7 +236,7 @@ def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: b
 def _loop(m: Members, sink: Sink, run_ids: list[str], step: int, resets: int, ckpt: Path | None,
           progress: bool) -> list[dict]:
     cfg = m.cfg
-    p = start(m, step, resets)
+    p = start(m, step, resets, sink)
     bar = _progress_bar(m, step) if progress else None
     clock = Clock()
     while p.step < cfg.steps:
@@ -284,10 +284,13 @@ def _progress_bar(m: Members, step: int):
                 desc=f"{m.cfg.algo}-{m.cfg.arch_label()} {m.cfg.env} x{m.K}")
 
 
-def start(m: Members, step: int, resets: int) -> Progress:
+def start(m: Members, step: int, resets: int, sink: Sink) -> Progress:
     """Fresh episodes for every member; a resumed run seeds them from (seed, resets) so resuming is repeatable."""
     seeds = list(m.cfg.seeds)
-    obs = np.stack([e.reset(seed=s + 7919 * resets if resets else s)[0] for e, s in zip(m.train_envs, seeds)])
+    first = [e.reset(seed=s + 7919 * resets if resets else s) for e, s in zip(m.train_envs, seeds)]
+    for k, (_, info) in enumerate(first):
+        log_episode_settings(sink, k, info, step)
+    obs = np.stack([o for o, _ in first])
     if resets:
         for row, s in zip(m.eval_envs, seeds):
             for e, env in enumerate(row):
@@ -325,13 +328,22 @@ def step_envs(m: Members, p: Progress, act: np.ndarray, sink: Sink) -> dict[str,
             if k not in p.failed:
                 sink.log(k, {"train/episode_return": p.ep_ret[k], "train/episode_length": p.ep_len[k]}, step)
             p.ep_ret[k], p.ep_len[k] = 0.0, 0
-            o, _ = env.reset()
+            o, info = env.reset()
+            if k not in p.failed:
+                log_episode_settings(sink, k, info, step)
         next_obs[k] = o
     transition = {"obs": p.obs, "act": act, "rew": rew, "next_obs": reached, "term": term, "first": p.first}
     if achieved:
         transition["next_achieved"] = np.stack(achieved)
     p.obs, p.first, p.step = next_obs, p.ep_len == 0, step
     return transition
+
+
+def log_episode_settings(sink: Sink, k: int, info: dict[str, Any], step: int) -> None:
+    """What an env drew for the episode it starts (the RWRL physics perturbation: `rwrl/*` in reset's info)."""
+    drawn = {n: float(v) for n, v in info.items() if n.startswith("rwrl/")}
+    if drawn:
+        sink.log(k, drawn, step)
 
 
 def store(m: Members, t: dict[str, np.ndarray]) -> None:

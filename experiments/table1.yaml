@@ -101,7 +101,7 @@ profiles:
     start_steps: 400
     score_steps: [800, 1600]
     hp:
-      curl: {batch_size: 16, start_steps: 1200}
+      curl: {batch_size: 16, start_steps: 150}   # decisions (x8 repeat on cartpole = 1200 env steps)
   smoke:
     note: "plumbing only (about 2-3 min: 36 trials, pixel evaluation renders dominate): one evaluation at the end; CURL learns for its last 60 env steps, 60 / R updates at batch 8 (8 on cartpole-swingup, 15 at R 4, 30 at R 2)"
     steps: 300
@@ -112,7 +112,7 @@ profiles:
     start_steps: 200
     score_steps: [300]
     hp:
-      curl: {batch_size: 8, start_steps: 240}
+      curl: {batch_size: 8, start_steps: 30}      # decisions
 notes:
   - "Pixels: 100x100 renders cropped to 84x84, frame stack 3, action repeat per the paper's CURL table (2 finger-spin, walker-walk; 8 cartpole-swingup; 4 otherwise): the env family default, so action_repeat stays 0 here."
   - "Steps count environment steps (after action repeat), as the paper's '100K step score' does."

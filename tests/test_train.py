@@ -255,3 +255,15 @@ def test_evaluate_runs_each_episode_once_side_by_side(parallel, episodes):
     assert len(pol.shapes) == 4 * max(quota)  # one batched call per step for all members and envs
     assert pol.shapes[0] == ((2, 3) if parallel == 1 else (2, parallel, 3))
     assert [[e.episode for e in row] for row in envs_][0] == [q - 1 for q in quota]  # no reset after the last
+
+
+def test_each_episodes_rwrl_perturbation_is_logged():
+    """The physics value an RWRL env draws at every episode start is a metric at the step the episode starts."""
+    cfg = RunConfig(algo="td3", env="rwrl:cartpole-swingup-easy", seeds=(0,), steps=2000, eval_every=2000,
+                    eval_episodes=1, policy_width=16, q_width=16).replace(hp={"start_steps": 2000})
+    sink = MemorySink()
+    train(cfg, sink, progress=False)
+    drawn = sink.curve(0, "rwrl/pole_length")
+    assert [s for s, _ in drawn] == [0, 1000, 2000]
+    assert len({v for _, v in drawn}) == 3 and all(v > 0 for _, v in drawn)
+    assert [s for s, _ in sink.curve(0, "rwrl/pole_mass")] == [0, 1000, 2000]

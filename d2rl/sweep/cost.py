@@ -34,6 +34,10 @@ DIMS = {  # (observation, action) of the trunks' inputs; paper appendix table an
     "gym:Humanoid-v5": (348, 17), "gym:Walker2d-v5": (17, 6),
     "dmc:finger-spin": (9, 2), "dmc:cartpole-swingup": (5, 1), "dmc:reacher-easy": (6, 2),
     "dmc:cheetah-run": (17, 6), "dmc:walker-walk": (24, 6), "dmc:ball_in_cup-catch": (8, 2),
+    "rwrl:walker-walk-easy": (34, 6), "rwrl:walker-walk-medium": (44, 6),  # dummy dimensions included
+    "rwrl:cartpole-swingup-easy": (15, 1), "rwrl:cartpole-swingup-medium": (25, 1),
+    "fetch:FetchReach-v4": (13, 4), "fetch:FetchPush-v4": (28, 4), "fetch:FetchPickAndPlace-v4": (28, 4),
+    "fetch:FetchSlide-v4": (28, 4), "manip:reach_site_features": (45, 9),
 }
 PIXEL_LATENT = 50
 PIXEL_REPEAT = {"finger-spin": 2, "walker-walk": 2, "cartpole-swingup": 8}  # else 4 (paper CURL table)
@@ -75,10 +79,15 @@ def estimate(cfg: RunConfig) -> dict[str, float]:
     family = cfg.env.split(":", 1)[0]
     obs, act = _dims(cfg)
     batch = int(_hp(cfg, "batch_size", 256))
-    start = int(_hp(cfg, "start_steps", 1000))
-    per_step = float(_hp(cfg, "updates_per_step", 1))
-    n_q = int(_hp(cfg, "n_q", 2))
     repeat = action_repeat(cfg)
+    start = int(_hp(cfg, "start_steps", 1000))
+    if _hp(cfg, "start_unit", "env steps") == "decisions":  # CURL counts its random start in agent decisions
+        start *= repeat
+    per_step = float(_hp(cfg, "updates_per_step", 1))
+    if _hp(cfg, "updates_per_cycle", None) is not None:  # HER: updates after every few episodes
+        cycle = _hp(cfg, "episodes_per_cycle", 2) * EPISODE_STEPS.get(family, 50)
+        per_step = _hp(cfg, "updates_per_cycle", 40) / cycle
+    n_q = int(_hp(cfg, "n_q", 2))
     params = (_trunk_params(cfg.policy_arch, cfg.policy_depth, cfg.policy_width, obs, 2 * act)
               + n_q * _trunk_params(cfg.q_arch, cfg.q_depth, cfg.q_width, obs + act, 1))
     div = 1 if TRAIN_COUNTS_AGENT_STEPS else repeat
