@@ -372,24 +372,39 @@ def tests_claim5(ctx: Context) -> list[SubTest]:
     domains = {d: lv for d, lv in levels.items() if {"easy", "medium"} <= set(lv)}
     if not domains:
         return [SubTest(f"{ctx.artifact.name}: no environment pair named *-easy / *-medium", NOT_TESTED)]
+    domain_of = {e: d for d, lv in domains.items() for lvl, e in lv.items() if lvl in ("easy", "medium")}
+    level_of = {e: lvl for lv in domains.values() for lvl, e in lv.items() if lvl in ("easy", "medium")}
     out = []
     for t, b in dense_pairs(ctx.artifact):
         for step in ctx.steps:
             sc = ctx.scores(step)
-            rows = []
-            for d, lv in domains.items():
-                for variant in (t, b):
-                    mine = sc[sc["variant"] == variant]
-                    easy = mine[mine["env"] == lv["easy"]].set_index("seed")["value"]
-                    med = mine[mine["env"] == lv["medium"]].set_index("seed")["value"]
-                    for seed in sorted(set(easy.index) & set(med.index)):
-                        rows.append({"variant": variant, "env": d, "seed": seed,
-                                     "value": float(med[seed] - easy[seed])})
-            change = stats.normalize(pd.DataFrame(rows, columns=["variant", "env", "seed", "value"]))
-            c = stats.poi(change, t, b, "medium − easy score (same seed)", step, reps=ctx.reps)
-            sub = _sub(c, ctx, "smaller loss from easy to medium: ")
-            sub.cover = coverage(ctx, sc, [t, b], step)
-            out.append(sub)
+            cells = sc[sc["variant"].isin([t, b]) & sc["env"].isin(domain_of)].copy()
+            cells["domain"] = cells["env"].map(domain_of)
+            cells["level"] = cells["env"].map(level_of)
+            # one scale per domain over both levels and both variants, so that the two drops compare
+            cells = stats.normalize(cells.drop(columns="norm"), by=["domain"])
+            keys = [(v, lvl) for v in (t, b) for lvl in ("easy", "medium")]
+            doms = sorted(d for d in domains
+                          if all(((cells["domain"] == d) & (cells["variant"] == v) & (cells["level"] == lvl)).any()
+                                 for v, lvl in keys))
+            what = (f"drop easy → medium of {b} minus that of {t} (each level's runs of a configuration taken as "
+                    f"they are, unpaired), normalised score at {stats.step_text(step)}")
+            cover = coverage(ctx, sc, [t, b], step)
+            if not doms:
+                out.append(SubTest(f"{what}: no domain has runs at both levels for both", NOT_TESTED,
+                                   budget=ctx.budget, cover=cover))
+                continue
+            samples = {f"{v}|{lvl}": [cells[(cells["domain"] == d) & (cells["variant"] == v)
+                                            & (cells["level"] == lvl)]["norm"].to_numpy(float) for d in doms]
+                       for v, lvl in keys}
+
+            def stat(smp: stats.Samples, t=t, b=b) -> Any:
+                m = {k: stats.mean_stat(v) for k, v in smp.items()}
+                return (m[f"{b}|easy"] - m[f"{b}|medium"]) - (m[f"{t}|easy"] - m[f"{t}|medium"])
+
+            iv = stats.bootstrap(samples, stat, ctx.reps)
+            n = min(len(a) for v in samples.values() for a in v)
+            out.append(_diff_sub(what, iv, n, f"{b} drop − {t} drop", ctx.budget, cover))
     return out
 
 

@@ -255,3 +255,34 @@ def test_rliable_plots_use_rliables_helpers(tmp_path, monkeypatch):
     assert {"claim2-poi.png", "claim3-differences.png", "figure3-iqm.png", "table1-iqm.png"} <= names
     assert all(p.stat().st_size > 1000 for p in paths)
     assert {"plot_probability_of_improvement", "plot_interval_estimates"} <= set(calls)
+
+
+# ---- claim 5: D2RL degrades less from easy to medium (each level's runs unpaired) ------------------------
+WE, WM = "rwrl:walker-walk-easy", "rwrl:walker-walk-medium"
+
+
+def _claim5_arts() -> dict:
+    variants = [V("TD3", "mlp", 2, "td3"), V("TD3-D2RL", "d2rl", 4, "td3")]
+    t2 = FakeArtifact("table2", "table", claims=[5], variants=variants, baseline="TD3", treatment="TD3-D2RL",
+                      envs=[WE, WM], profiles=prof())
+    return {"table2": t2}
+
+
+@pytest.mark.parametrize("d2rl_medium,expected", [(90, stats.SUPPORTED), (20, stats.NOT_SUPPORTED)])
+def test_claim5_compares_the_drops_of_the_two_configurations(d2rl_medium, expected):
+    # MLP drops 100 -> 50; D2RL 100 -> 90 (degrades less) or 100 -> 20 (degrades more)
+    df = table(grid({("TD3", WE): 100, ("TD3", WM): 50, ("TD3-D2RL", WE): 100, ("TD3-D2RL", WM): d2rl_medium}))
+    r = verdict(df, _claim5_arts(), 5)
+    assert r.verdict == expected, [t.text for t in r.tests]
+    assert "unpaired" in r.tests[0].text
+
+
+def test_claim5_does_not_pair_runs_by_seed_index():
+    # each level's runs in a different seed order: a per-seed pairing would see big noisy drops, the
+    # configurations' drops are equal (both 100 -> 50 on average), so nothing is decided
+    pts = grid({("TD3", WE): 100, ("TD3", WM): 50, ("TD3-D2RL", WE): 100, ("TD3-D2RL", WM): 50}, spread=10.0)
+    for s in SEEDS5:  # reverse D2RL's medium seeds: seed 0 now holds the best medium run
+        pts[("TD3-D2RL", WM, s)] = {2000: 50 + 10.0 * (4 - s)}
+    r = verdict(pd.concat([table(pts)]), _claim5_arts(), 5)
+    assert r.verdict == stats.INCONCLUSIVE, [t.text for t in r.tests]
+    assert abs(r.tests[0].interval.point) < 1e-9
