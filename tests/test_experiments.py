@@ -84,7 +84,7 @@ def test_profiles_override(arts):
     t = arts["table1"].trials("smoke")
     curl = next(x for x in t if x.variant.algo == "curl" and x.env == "dmc:cheetah-run")
     assert curl.cfg.hp_dict["batch_size"] == 8  # the profile beats the env-specific group (512)
-    assert curl.cfg.hp_dict["start_steps"] == 240 and curl.cfg.steps == 300  # hp.curl beats start_steps
+    assert curl.cfg.hp_dict["start_steps"] == 30 and curl.cfg.steps == 300  # hp.curl beats start_steps (decisions)
     assert curl.tags == {"artifact": "table1", "profile": "smoke", "variant": "CURL"}
     f5 = arts["figure5"].trials("paper")
     steps = {t.env: t.cfg.steps for t in f5}
