@@ -112,6 +112,9 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
         declared = experiments.load_all()
     except ValueError as e:  # ConfigError from a bad experiment file
         raise UsageError(f"bad experiment declarations: {e}") from e
+    # each artifact as this profile runs it (a reduced profile may run only some of its envs)
+    declared = {n: a.for_profile(args.profile) if hasattr(a, "for_profile") and _usable(a, args.profile) else a
+                for n, a in declared.items()}
     arts = choose(declared, args.artifact, args.profile)
     full = args.out is not None  # a folder the user named is written in full
     out = args.out or Path("results") / args.profile

@@ -45,6 +45,20 @@ profiles:
     eval_every: 300
     eval_episodes: 2
     start_steps: 200
+  evidence:
+    note: >-
+      Issue 13's evidence budget, not the paper's: 5 seeds packed in one process per cell, 30,000 env steps,
+      width 64, evaluation every 3,000 steps (10 points) of 10 episodes. Only HalfCheetah, Hopper and Walker2d:
+      SAC at width 64 does not leave Ant's random-policy level within this budget (results/quick: Ant
+      curves between -130 and 330 at 16K steps) and Humanoid needs far more; the 10,000-step random start of the SAC code would leave two thirds, so 5,000 here.
+      Wall time measured by the sweep is in results/evidence/figure3-sweep.log.
+    envs: [gym:HalfCheetah-v5, gym:Hopper-v5, gym:Walker2d-v5]
+    steps: 30000
+    seeds: [0, 1, 2, 3, 4]
+    width: 64
+    eval_every: 3000
+    eval_episodes: 10
+    start_steps: 5000
 notes:
   - "Gymnasium -v5 tasks replace the paper's -v2 (mujoco-py). Humanoid at 1M steps is our choice."
   - "Evaluation every 10000 steps is our choice for 1M runs."

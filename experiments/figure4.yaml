@@ -44,6 +44,20 @@ profiles:
     eval_every: 300
     eval_episodes: 2
     start_steps: 200
+  evidence:
+    note: >-
+      Issue 13's evidence budget, not the paper's: 5 seeds packed in one process per cell, 30,000 env steps,
+      width 64, evaluation every 3,000 steps (10 points) of 10 episodes. Only HalfCheetah, Hopper and Walker2d:
+      TD3 at width 64 does not leave Ant's random-policy level within this budget (results/quick: Ant
+      curves between -130 and 330 at 16K steps) and Humanoid needs far more; sfujim/TD3's 25,000-step random start would leave 5,000 learning steps, so 5,000 here.
+      Wall time measured by the sweep is in results/evidence/figure4-sweep.log.
+    envs: [gym:HalfCheetah-v5, gym:Hopper-v5, gym:Walker2d-v5]
+    steps: 30000
+    seeds: [0, 1, 2, 3, 4]
+    width: 64
+    eval_every: 3000
+    eval_episodes: 10
+    start_steps: 5000
 notes:
   - "Gymnasium -v5 tasks replace the paper's -v2."
   - "sfujim/TD3's current defaults (256 units, lr 3e-4, batch 256, 25k random steps) differ from the 2018 paper's (400-300, lr 1e-3, batch 100, 10k); we use the code's."

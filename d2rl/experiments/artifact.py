@@ -3,11 +3,16 @@
     art.trials("paper")            # one Trial per grid point (env x variant), all seeds packed into cfg.seeds
     art.member_hashes("paper")     # {identity.member_hash(cfg, seed): (variant label, env, seed)}
     art.missing("paper")           # reasons why some trials cannot be built yet ([] = buildable)
+    art.unavailable("paper")       # {(env, variant label): reasons}: trials skipped, the rest of the artifact runs
+    art.errors("paper")            # bad declarations (a bad id or hyperparameter): the whole artifact is refused
+
+A trial is *unavailable* when its algorithm or environment family is not built yet, or its panel declares
+`unavailable: <reason>`; a sweep runs the other trials and says which are left out and why.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -75,7 +80,8 @@ class Artifact:
     metrics: list[str] = field(default_factory=list)
     comparisons: list[tuple[str, str]] = field(default_factory=list)
     panels: list[dict] = field(default_factory=list)
-    """Figure panels: {title, env, variants}; when given, only these (env, variant) pairs run."""
+    """Figure panels: {title, env, variants, unavailable (optional reason)}; when given, only these (env, variant)
+    pairs run."""
     hyperparameters: list[HPGroup] = field(default_factory=list)
     profiles: dict[str, Profile] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
@@ -106,6 +112,16 @@ class Artifact:
                 f"unknown profile {name!r} for {self.name}; valid profiles: {', '.join(self.profiles)}"
             )
         return self.profiles[name]
+
+    def for_profile(self, name: str) -> Artifact:
+        """This artifact as profile `name` runs it: only the envs (and panels) the profile declares, so that the
+        sweep, its figures and its claims all see the same grid; itself when the profile runs every env."""
+        keep = self.profile(name).envs
+        if not keep:
+            return self
+        reused = self.reused.for_profile(name) if self.reused is not None else None
+        return replace(self, envs=[e for e in self.envs if e in keep],
+                       panels=[p for p in self.panels if p["env"] in keep], reused=reused)
 
     def grid(self) -> list[tuple[str, Variant]]:
         """(env, variant) pairs in display order: env-major, variants in declaration order."""
@@ -157,41 +173,80 @@ class Artifact:
                 out[identity.member_hash(t.cfg, s)] = (t.variant.label, t.env, s)
         return out
 
+    def declared_unavailable(self, env: str, label: str) -> str:
+        """The reason a panel showing (env, variant) declares it cannot be built here; '' = none."""
+        for p in self.panels:
+            if p["env"] == env and label in p["variants"] and p.get("unavailable"):
+                return p["unavailable"]
+        return self.reused.declared_unavailable(env, label) if self.reused is not None else ""
+
+    def problems(self, profile_name: str) -> dict[tuple[str, str], list[str]]:
+        """(env, variant label) -> every reason that trial cannot run (unavailable or badly declared); a trial
+        that can run is absent. Analysis reads it to say why a panel or cell is empty."""
+        out = {}
+        for t in self.trials(profile_name):
+            unbuilt, bad = _problems(t, self)
+            if unbuilt or bad:
+                out[(t.env, t.variant.label)] = unbuilt + bad
+        return out
+
+    def unavailable(self, profile_name: str) -> dict[tuple[str, str], list[str]]:
+        """(env, variant label) -> why the trial is left out: a piece not built yet or a panel declared
+        unavailable. The artifact's other trials still run."""
+        out = {}
+        for t in self.trials(profile_name):
+            unbuilt, _ = _problems(t, self)
+            if unbuilt:
+                out[(t.env, t.variant.label)] = unbuilt
+        return out
+
+    def errors(self, profile_name: str) -> list[str]:
+        """What is wrong in the declaration of the trials that are built (a bad id, hyperparameter or budget):
+        one line per distinct reason; any refuses the whole artifact."""
+        return self._lines(profile_name, lambda t: _problems(t, self)[1])
+
     def missing(self, profile_name: str) -> list[str]:
         """Why (parts of) this artifact cannot run yet: one line per distinct reason; [] = buildable."""
-        from d2rl.validate import validate
+        return self._lines(profile_name, lambda t: sum(_problems(t, self), []))
 
+    def _lines(self, profile_name: str, reasons_of) -> list[str]:
         reasons: dict[str, list[str]] = {}
         for t in self.trials(profile_name):
-            for msg in _problems(t, validate):
+            for msg in reasons_of(t):
                 reasons.setdefault(msg, []).append(t.label)
         return [f"{msg} [{_short(labels)}]" for msg, labels in reasons.items()]
 
 
-def _problems(t: Trial, validate) -> list[str]:
-    """Every reason one trial cannot run: an unbuilt algorithm and an unbuilt env family both show."""
+def _problems(t: Trial, art: Artifact) -> tuple[list[str], list[str]]:
+    """(why the trial is unavailable, what is wrong with its declaration). Unavailable: its panel says so, or its
+    algorithm or env family is not built (both show); a trial that is built is then validated in full."""
+    from d2rl import envs
     from d2rl.agents import ALGOS
+    from d2rl.validate import validate
 
-    out = []
+    declared = art.declared_unavailable(t.env, t.variant.label)
+    if declared:
+        return [f"declared unavailable: {declared}"], []
+    unbuilt, bad = [], []
     if t.cfg.algo not in ALGOS:
-        out.append(f"algorithm {t.cfg.algo!r} is not built yet (built: {', '.join(ALGOS)})")
+        unbuilt.append(f"algorithm {t.cfg.algo!r} is not built yet (built: {', '.join(ALGOS)})")
     try:
-        from d2rl import envs
-
         envs.check_spec(t.cfg.env, t.cfg.obs)
-    except ConfigError as e:
-        out.append(str(e))
-    except ImportError as e:
-        out.append(f"cannot import {e.name or e}: not built yet")
-    if out:
-        return out
+    except envs.NotBuildable as e:
+        unbuilt.append(str(e))
+    except ConfigError as e:  # a bad id is bad whatever else is built
+        bad.append(str(e))
+    except ImportError as e:  # a module another engineer has not written yet
+        unbuilt.append(f"cannot import {e.name or e}: not built yet")
+    if unbuilt or bad:
+        return unbuilt, bad
     try:
         validate(t.cfg)
+    except ImportError as e:
+        return [f"cannot import {e.name or e}: not built yet"], []
     except ConfigError as e:
-        out.append(str(e))
-    except ImportError as e:  # a module another engineer has not written yet
-        out.append(f"cannot import {e.name or e}: not built yet")
-    return out
+        return [], [str(e)]
+    return [], []
 
 
 def _short(labels: list[str], n: int = 4) -> str:

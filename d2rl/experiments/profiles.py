@@ -21,7 +21,7 @@ PROFILES = REQUIRED_PROFILES + OPTIONAL_PROFILES
 """Every profile name a file may declare and `--profile` may ask for."""
 PROFILE_KEYS = (
     "steps", "seeds", "width", "policy_width", "q_width", "eval_every", "eval_episodes", "start_steps",
-    "score_steps", "hp", "env_steps", "render_quality", "note",
+    "score_steps", "hp", "env_steps", "render_quality", "envs", "note",
 )
 PROFILE_REQUIRED = ("steps", "seeds", "eval_every", "eval_episodes")
 
@@ -53,6 +53,8 @@ class Profile:
     """Per-environment budgets that replace `steps` (Figure 5: Fetch vs Jaco)."""
     render_quality: str = "fast"
     """Pixel renders of this profile's runs (RunConfig.render_quality)."""
+    envs: tuple[str, ...] = ()
+    """The artifact's envs this profile runs, when a reduced budget affords only some ((): all of them)."""
     note: str = ""
 
     def steps_for(self, env: str) -> int:
@@ -93,6 +95,12 @@ def parse_profile(name: str, d: Any, where: str, algos: set[str], envs: set[str]
         if e not in envs:
             raise fail(f"{where}.env_steps", f"{e!r} is not one of this artifact's envs: {', '.join(sorted(envs))}")
         read_int(s, f"{where}.env_steps.{e}")
+    only = tuple(read_list(d.get("envs", []), f"{where}.envs", False))
+    for e in only:
+        if e not in envs:
+            raise fail(f"{where}.envs", f"{e!r} is not one of this artifact's envs: {', '.join(sorted(envs))}")
+    if len(set(only)) != len(only):
+        raise fail(f"{where}.envs", f"duplicate envs in {list(only)}")
     all_steps = {steps, *env_steps.values()}
     score = d.get("score_steps", [max(all_steps)])
     score = [read_int(s, f"{where}.score_steps[{i}]") for i, s in enumerate(read_list(score, f"{where}.score_steps"))]
@@ -125,4 +133,4 @@ def parse_profile(name: str, d: Any, where: str, algos: set[str], envs: set[str]
     return Profile(name=name, steps=steps, seeds=seeds, policy_width=pw, q_width=qw, eval_every=eval_every,
                    eval_episodes=eval_episodes, start_steps=start, score_steps=score, hp=dict(hp),
                    env_steps={k: int(v) for k, v in env_steps.items()}, render_quality=quality,
-                   note=str(d.get("note", "")))
+                   envs=only, note=str(d.get("note", "")))

@@ -123,8 +123,7 @@ def make_plan(args: argparse.Namespace) -> Plan:
 
     items = []
     for name in selected:
-        art = load(name, getattr(args, "experiments_dir", None))
-        art.profile(args.profile)
+        art = load(name, getattr(args, "experiments_dir", None)).for_profile(args.profile)
         items.append(ArtifactPlan(art, art.trials(args.profile, seeds), missing=art.missing(args.profile)))
     plan = Plan(args.profile, items, uri, args.experiment, results, concurrency=args.max_concurrent)
     try:
