@@ -18,7 +18,7 @@ from typing import Any
 import pandas as pd
 
 from analysis import stats
-from analysis.select import budget, env_label, failures, missing, score_step_of, select
+from analysis.select import budget, env_label, failures, missing, score_step_of, select, unbuilt
 from analysis.stats import INCONCLUSIVE, NOT_SUPPORTED, NOT_TESTED, SUPPORTED, Comparison
 
 CLAIMS: dict[int, str] = {
@@ -508,6 +508,8 @@ class ArtifactEvidence:
     iqm: list[tuple[str, stats.Interval | None, int, list[str]]]
     means: pd.DataFrame
     comparisons: list[Comparison]
+    unavailable: list[str] = field(default_factory=list)
+    """`<variant> @ <env>: <why>` for each grid point that cannot run here (not built, or declared unavailable)."""
 
 
 def _usable(artifact: Any, profile: str) -> str | None:
@@ -527,13 +529,20 @@ def evidence(ctx: Context) -> ArtifactEvidence:
     declared = getattr(a, "comparisons", None) or [(a.baseline, a.treatment)]
     comps = [ctx.poi(t, b, ctx.final, metric) for b, t in declared]
     n_failed = len(ctx.failed)
+    gone = [f"{label} @ {env_label(env)}: {'; '.join(why)}" for (env, label), why in unbuilt(a, ctx.profile).items()]
     return ArtifactEvidence(a.name, a.title, budget(ctx.sel, metric, ctx.failed).text(), len(ctx.miss) - n_failed,
-                            len(ctx.members), n_failed, ctx.final, metric, iq, stats.env_means(sc), comps)
+                            len(ctx.members), n_failed, ctx.final, metric, iq, stats.env_means(sc), comps, gone)
 
 
 def context(df: pd.DataFrame, artifact: Any, profile: str, reps: int) -> Context:
+    """The claim tests' view of one artifact; a member of an unavailable grid point is missing for that reason."""
+    miss = missing(df, artifact, profile)
+    gone = unbuilt(artifact, profile)
+    if gone and not miss.empty:
+        miss["reason"] = [f"unavailable: {'; '.join(gone[(r.env, r.variant)])}" if (r.env, r.variant) in gone
+                          else r.reason for r in miss.itertuples()]
     return Context(artifact, profile, select(df, artifact, profile), reps, failed=failures(df, artifact, profile),
-                   miss=missing(df, artifact, profile))
+                   miss=miss)
 
 
 def evaluate(df: pd.DataFrame, artifacts: dict[str, Any], profile: str, reps: int = stats.REPS,
@@ -673,14 +682,17 @@ def render(results: list[ClaimResult], ev: dict[str, ArtifactEvidence], profile:
                 out.append(f"- `{name}` budget used: {e.budget}; {e.n_missing} of {e.n_declared} declared "
                            f"runs missing{failed} (see missing.csv).")
         out += [f"- note: {n}" for n in r.notes]
+                out += [f"- `{name}` unavailable here, not run: {u}" for u in e.unavailable]
         if r.tests:
             out += ["", "Sub-tests:"] + [f"- {t.line()}" for t in r.tests]
         out.append("")
     out += ["## Evidence per artifact", ""]
     for e in ev.values():
         step = stats.step_text(e.step)
-        out += [f"### {e.name}: {e.title}", "", f"Budget used: {e.budget}.", "",
-                f"IQM of normalised `{e.metric}` at {step} (95% CI):"]
+        out += [f"### {e.name}: {e.title}", "", f"Budget used: {e.budget}.", ""]
+        if e.unavailable:
+            out += ["Unavailable here, not run:"] + [f"- {u}" for u in e.unavailable] + [""]
+        out.append(f"IQM of normalised `{e.metric}` at {step} (95% CI):")
         for label, iv, n, envs in e.iqm:
             txt = iv.text() if iv else "no scores"
             out.append(f"- {label}: {txt}" + (f" (≥{n} seeds × {len(envs)} envs)" if iv else ""))

@@ -105,6 +105,7 @@ def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, sou
                              layout="constrained")
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     notes: list[str] = []
+    unavailable: list[str] = []
     color_of = {v.label: colors[j % len(colors)] for j, v in enumerate(artifact.variants)}
     for i, (title, env, labels) in enumerate(panels):
         ax = axes[i // ncols][i % ncols]
@@ -126,8 +127,11 @@ def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, sou
                 notes.append(f"{env_label(env)}/{label}: {int(d['dropped'].iloc[0])} evaluation step(s) "
                              "not shared by all seeds left out")
         if d_env.empty:
-            why = textwrap.fill(empty_reason(env, labels, unbuilt, source), width=40)
-            ax.text(0.5, 0.5, why, ha="center", va="center", transform=ax.transAxes, color="gray", fontsize=8)
+            why = empty_reason(env, labels, unbuilt, source)
+            if all((env, lab) in (unbuilt or {}) for lab in labels):
+                unavailable.append(f"{title} ({why})")
+            ax.text(0.5, 0.5, textwrap.fill(why, width=40), ha="center", va="center", transform=ax.transAxes,
+                    color="gray", fontsize=8)
         ax.set_title(title, fontsize=10)
         ax.set_xlabel(STEPS_LABEL)
         ax.set_ylabel(metric_label(metric))
@@ -136,6 +140,8 @@ def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, sou
             ax.legend(fontsize=7, loc="best")
     for k in range(len(panels), nrows * ncols):
         axes[k // ncols][k % ncols].axis("off")
+    if unavailable:
+        notes.insert(0, "unavailable panels, left empty: " + "; ".join(unavailable))
     if notes:
         caption_lines += textwrap.wrap("; ".join(notes), width=60 * ncols)
         cap_h = 0.22 * (len(caption_lines) + 1)

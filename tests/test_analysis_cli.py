@@ -168,6 +168,9 @@ def test_axis_labels_are_words_and_empty_panels_say_why():
         assert ax_ant.get_ylabel() == "evaluation return" and ax_ant.get_xlabel() == "environment steps"
         texts = " ".join(t.get_text() for t in ax_hop.texts).replace("\n", " ")
         assert "algorithm 'ddpg_her' is not built yet" in texts
+        caption = fig._suptitle.get_text().replace("\n", " ")
+        assert "unavailable panels, left empty: Hopper HER (algorithm 'ddpg_her' is not built yet)" in caption
+        assert "Ant SAC (" not in caption
     finally:
         plt.close(fig)
     # no missing piece: the empty panel names the store it read
@@ -179,6 +182,18 @@ def test_axis_labels_are_words_and_empty_panels_say_why():
         plt.close(fig)
     assert figures.metric_label("eval/success") == "success rate"
     assert figures.metric_label("loss/q_value") == "q value"
+
+
+def test_claims_name_the_unavailable_grid_points(tmp_path):
+    from analysis import claims
+
+    art = FakeArtifact("figure5", "figure", claims=[2])
+    art.problems = lambda p: {(ENVS[1], "SAC"): ["declared unavailable: robosuite fails with this mujoco"]}
+    df = long_table(drop=(("SAC", ENVS[1]),))
+    text = claims.write_claims(df, {"figure5": art}, "quick", tmp_path, reps=100, only=[2]).read_text()
+    assert (f"`figure5` unavailable here, not run: SAC @ {ENVS[1].split(':')[1]}: declared unavailable: robosuite "
+            "fails with this mujoco") in text
+    assert "declared runs missing (3 × unavailable: declared unavailable: robosuite fails" in text
 
 
 def test_empty_table_cells_say_why():

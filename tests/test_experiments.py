@@ -231,3 +231,108 @@ def test_unknown_hyperparameter_is_reported(tmp_path):
     d = _write(tmp_path, "figure2", lambda r: r["hyperparameters"][0]["values"].update(learning_rate=0.1))
     miss = E.load("figure2", d).missing("smoke")
     assert miss and "learning_rate" in miss[0]
+
+
+# ---- trials that cannot run here: the rest of the artifact runs -----------------------------------------
+SMALL = {"steps": 600, "seeds": [0], "width": 16, "eval_every": 300, "eval_episodes": 1}
+PENDULUM, CAR = "gym:Pendulum-v1", "gym:MountainCarContinuous-v0"
+
+
+def _figure(tmp_path: Path, panels: list[dict]) -> Path:
+    """experiments/figure90.yaml: SAC, SAC-D2RL and FUTURE (an algorithm not built) on the panels' envs."""
+    raw = {"name": "figure90", "kind": "figure", "title": "a figure with panels that cannot run", "claims": [9],
+           "metric": "eval/return", "envs": list(dict.fromkeys(p["env"] for p in panels)),
+           "variants": [{"label": "SAC", "algo": "sac", "obs": "states", "policy_arch": "mlp", "policy_depth": 2,
+                         "q_arch": "mlp", "q_depth": 2},
+                        {"label": "SAC-D2RL", "algo": "sac", "obs": "states", "policy_arch": "d2rl",
+                         "policy_depth": 4, "q_arch": "d2rl", "q_depth": 4},
+                        {"label": "FUTURE", "algo": "future_algo", "obs": "states", "policy_arch": "mlp",
+                         "policy_depth": 2, "q_arch": "mlp", "q_depth": 2}],
+           "baseline": "SAC", "treatment": "SAC-D2RL", "panels": panels,
+           "profiles": {p: dict(SMALL) for p in ("paper", "quick", "smoke")}}
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    (tmp_path / "figure90.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    return tmp_path
+
+
+def _reproduce(argv: list[str], tmp_path: Path) -> tuple[int, str, str]:
+    import argparse
+    import io
+
+    from d2rl import sweep
+
+    p = argparse.ArgumentParser()
+    sweep.add_arguments(p)
+    args = p.parse_args([*argv, "--results-dir", str(tmp_path / "results")])
+    out, err = io.StringIO(), io.StringIO()
+    return sweep.reproduce(args, out=out, err=err), out.getvalue(), err.getvalue()
+
+
+BUILT = {"title": "Pendulum SAC", "env": PENDULUM, "variants": ["SAC", "SAC-D2RL"]}
+UNBUILT = {"title": "Pendulum FUTURE", "env": PENDULUM, "variants": ["FUTURE"]}
+DECLARED = {"title": "Car SAC", "env": CAR, "variants": ["SAC", "SAC-D2RL"], "unavailable": "no licence here"}
+
+
+def test_unavailable_trials_are_left_out_and_the_rest_runs(tmp_path, monkeypatch):
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    d = _figure(tmp_path / "exp", [BUILT, UNBUILT, DECLARED])
+    art = E.load("figure90", d)
+    gone = art.unavailable("smoke")
+    assert set(gone) == {(PENDULUM, "FUTURE"), (CAR, "SAC"), (CAR, "SAC-D2RL")}
+    assert gone[(CAR, "SAC")] == ["declared unavailable: no licence here"]
+    assert gone[(PENDULUM, "FUTURE")][0].startswith("algorithm 'future_algo' is not built yet (built: sac, td3")
+    assert art.errors("smoke") == [] and art.problems("smoke") == gone
+    rc, out, err = _reproduce(["--figure", "90", "--profile", "smoke", "--experiments-dir", str(d), "--dry-run"],
+                              tmp_path)
+    assert rc == 0, err
+    assert "-> 2 cells (+3 unavailable)" in out and "unavailable, not run (the other cells run):" in out
+    assert "declared unavailable: no licence here [SAC @ gym:MountainCarContinuous-v0; SAC-D2RL @ " in out
+    assert "algorithm 'future_algo' is not built yet" in out and "[FUTURE @ gym:Pendulum-v1]" in out
+    assert "to run: 2 trials, 2 runs" in out and "refused" not in out
+    assert not (tmp_path / "results").exists()
+
+
+def test_nothing_buildable_is_refused_and_nothing_created(tmp_path, monkeypatch):
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    d = _figure(tmp_path / "exp", [UNBUILT, DECLARED])
+    for dry in (["--dry-run"], []):
+        rc, out, err = _reproduce(["--figure", "90", "--profile", "smoke", "--experiments-dir", str(d), *dry],
+                                  tmp_path)
+        assert rc == 2 and "figure90 cannot run yet (profile smoke); missing:" in err
+        assert "declared unavailable: no licence here" in err and "'future_algo' is not built yet" in err
+    assert not (tmp_path / "results").exists()
+
+
+def test_a_bad_declaration_refuses_the_whole_artifact(tmp_path, monkeypatch):
+    """A wrong id is an error, not a piece to build later: the artifact's other trials do not run either."""
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    d = _figure(tmp_path / "exp", [BUILT, {"title": "typo", "env": "fetch:FetchPull-v4", "variants": ["SAC"]}])
+    art = E.load("figure90", d)
+    assert art.unavailable("smoke") == {}
+    assert any("unknown Fetch task 'FetchPull'" in e and "FetchReach, FetchPush" in e for e in art.errors("smoke"))
+    rc, out, err = _reproduce(["--figure", "90", "--profile", "smoke", "--experiments-dir", str(d)], tmp_path)
+    assert rc == 2 and "unknown Fetch task 'FetchPull'" in err
+    assert not (tmp_path / "results").exists()
+
+
+@pytest.mark.parametrize("reason", ["", 3, ["x"]])
+def test_declared_unavailable_needs_a_reason(tmp_path, reason):
+    d = _figure(tmp_path, [BUILT, {**DECLARED, "unavailable": reason}])
+    with pytest.raises(ConfigError, match=r"panels\[1\]\.unavailable: expected a non-empty string"):
+        E.load("figure90", d)
+    d = _figure(tmp_path, [BUILT, {**DECLARED, "why": "x"}])
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['why'\]; valid keys: title, env, variants, unavail"):
+        E.load("figure90", d)
+
+
+def test_figure5_runs_its_built_panels(tmp_path, monkeypatch, arts):
+    """Figure 5's Fetch panels run although other panels are not built; each left-out cell is named."""
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    rc, out, err = _reproduce(["--figure", "5", "--profile", "quick", "--dry-run"], tmp_path)
+    assert rc == 0, err
+    planned = out.split("to run:")[1]
+    for variant in ("SAC", "SAC-D2RL"):
+        assert f"{variant:<14} fetch:FetchReach-v4" in planned
+    for (env, label), reasons in arts["figure5"].unavailable("quick").items():
+        assert f"{label} @ {env}" in out and all(r in out for r in reasons)
+    assert not (tmp_path / "results").exists()

@@ -59,7 +59,8 @@ def test_dry_run_seeds_and_no_pack(tmp_path):
 def test_all_dry_run_lists_refused(tmp_path):
     rc, out, _ = _run(["--all", "--profile", "smoke", "--dry-run"], tmp_path)
     assert rc == 0
-    assert "refused (cannot run yet): " in out and "figure5" in out.split("refused (cannot run yet): ")[-1]
+    assert "refused (cannot run yet)" not in out or "figure5" not in out.split("refused (cannot run yet): ")[-1]
+    assert "unavailable, not run (the other cells run):" in out.split("figure5 [smoke]")[1]  # its unbuilt panels
     assert "shared with an artifact above" in out  # table3's runs are figure4's
     assert not (tmp_path / "results").exists()
 
@@ -89,16 +90,24 @@ def test_bad_arguments_exit_2(argv, capsys):
 
 
 def test_refuses_unbuilt_before_launch(tmp_path):
-    """An artifact with pieces not built yet is refused before launch, listing each missing piece."""
-    refused = [n for n in E.names() if n.startswith("figure") and E.load(n).missing("smoke")]
-    if not refused:
-        pytest.skip("every figure can be built now")
-    name = refused[0]
-    rc, out, err = _run(["--figure", name[len("figure"):], "--profile", "smoke"], tmp_path)
-    assert rc == 2 and f"{name} cannot run yet" in err
-    for piece in E.load(name).missing("smoke"):
+    """An artifact none of whose trials can be built is refused before launch, listing each missing piece (one
+    with some buildable trials runs those: tests/test_experiments.py)."""
+    import yaml
+
+    raw = yaml.safe_load((REPO / "experiments" / "figure2.yaml").read_text())
+    raw["name"], raw["variants"][0]["algo"] = "figure90", "future_algo"
+    raw["variants"][1:], raw["hyperparameters"] = [], []
+    raw["baseline"] = raw["treatment"] = raw["variants"][0]["label"]
+    raw.pop("comparisons", None)
+    exp = tmp_path / "exp"
+    exp.mkdir()
+    (exp / "figure90.yaml").write_text(yaml.safe_dump(raw))
+    rc, out, err = _run(["--figure", "90", "--profile", "smoke", "--experiments-dir", str(exp)], tmp_path)
+    assert rc == 2 and "figure90 cannot run yet" in err
+    for piece in E.load("figure90", exp).missing("smoke"):
         assert piece in err
-    assert not (tmp_path / "results" / "ray").exists()
+    assert "'future_algo' is not built yet" in err
+    assert not (tmp_path / "results").exists()
 
 
 def test_skips_finished_and_packs_the_rest(tmp_path):

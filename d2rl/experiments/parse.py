@@ -34,6 +34,7 @@ _TOP_KEYS_OPTIONAL = (
 _VARIANT_KEYS = ("label", "algo", "obs", "policy_arch", "policy_depth", "q_arch", "q_depth")
 _HP_GROUP_KEYS = ("algo", "source", "values", "envs", "note")
 _PANEL_KEYS = ("title", "env", "variants")
+_PANEL_KEYS_OPTIONAL = ("unavailable",)
 
 
 def parse_variant(d: Any, where: str) -> Variant:
@@ -146,13 +147,16 @@ def load_file(path: str | Path, directory: str | Path | None = None, _stack: tup
     panels = []
     for i, p in enumerate(read_list(d.get("panels", []), f"{where}: panels", nonempty=False)):
         pw = f"{where}: panels[{i}]"
-        p = check_keys(p, pw, _PANEL_KEYS, _PANEL_KEYS)
+        p = check_keys(p, pw, _PANEL_KEYS + _PANEL_KEYS_OPTIONAL, _PANEL_KEYS)
         if p["env"] not in envs:
             raise fail(pw, f"env {p['env']!r} is not one of envs: {', '.join(envs)}")
         for lab in read_list(p["variants"], f"{pw}.variants"):
             if lab not in labels:
                 raise fail(pw, f"variant {lab!r} is not a variant label; labels: {', '.join(labels)}")
-        panels.append({"title": read_str(p["title"], f"{pw}.title"), "env": p["env"], "variants": list(p["variants"])})
+        panel = {"title": read_str(p["title"], f"{pw}.title"), "env": p["env"], "variants": list(p["variants"])}
+        if "unavailable" in p:  # the reason the panel cannot be built here (shown in the plan and the figure)
+            panel["unavailable"] = read_str(p["unavailable"], f"{pw}.unavailable")
+        panels.append(panel)
     if panels:
         unused = [e for e in envs if e not in {p["env"] for p in panels}]
         if unused:

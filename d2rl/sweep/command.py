@@ -143,6 +143,10 @@ def _sweep(plan: Plan, args: argparse.Namespace, root, lock: SweepLock, out, err
 
 def _nothing_to_run(plan: Plan, out) -> int:
     print_plan(plan, out=out, detail=False)
+    for it in plan.items:
+        if it.unavailable:
+            print(f"unavailable, not run: {len(it.unavailable)} cell(s) of {it.artifact.name} (reasons in the plan "
+                  "above)", file=out)
     print("nothing to run: every run of the selection is FINISHED in MLflow", file=out)
     if plan.stale:  # their new runs finished in a sweep that died before it could tag them
         _supersede(plan, store.runs_by_hash(plan.tracking_uri, plan.experiment) or {}, out)

@@ -41,6 +41,8 @@ class ArtifactPlan:
     units: list[Unit] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
     """Why it cannot run yet ([] = it can); a refused artifact is shown by --dry-run, never launched."""
+    unavailable: dict[tuple[str, str], list[str]] = field(default_factory=dict)
+    """Trials left out of a runnable artifact: (env, variant label) -> reasons; `trials` holds the others."""
     finished: int = 0
     shared: int = 0
     """Runs that another selected artifact already plans (e.g. Table 3 and Figure 4)."""
@@ -124,7 +126,7 @@ def make_plan(args: argparse.Namespace) -> Plan:
     items = []
     for name in selected:
         art = load(name, getattr(args, "experiments_dir", None)).for_profile(args.profile)
-        items.append(ArtifactPlan(art, art.trials(args.profile, seeds), missing=art.missing(args.profile)))
+        items.append(artifact_plan(art, args.profile, seeds))
     plan = Plan(args.profile, items, uri, args.experiment, results, concurrency=args.max_concurrent)
     try:
         if uri.startswith(("http://", "https://")):
@@ -145,6 +147,15 @@ def make_plan(args: argparse.Namespace) -> Plan:
               for it in plan.items if not it.missing for t in it.trials for s in t.cfg.seeds}
     plan.stale = store.stale_runs(runs, points)
     return plan
+
+
+def artifact_plan(art: Artifact, profile: str, seeds) -> ArtifactPlan:
+    """The trials of `art` that can run, the others in `unavailable` with their reasons; a bad declaration, or
+    nothing buildable, refuses the whole artifact (`missing`)."""
+    left_out = art.unavailable(profile)
+    trials = [t for t in art.trials(profile, seeds) if (t.env, t.variant.label) not in left_out]
+    missing = art.errors(profile) or ([] if trials else art.missing(profile))
+    return ArtifactPlan(art, trials, missing=missing, unavailable={} if missing else left_out)
 
 
 def refusal(plan: Plan, all_selected: bool) -> str | None:

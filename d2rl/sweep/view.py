@@ -37,7 +37,8 @@ def print_plan(plan: Plan, out=sys.stdout, detail: bool = True) -> None:
         full = {k: sum(estimate(t.cfg)[k] for t in it.trials) for k in keys}
         n_seeds = len(it.trials[0].cfg.seeds) if it.trials else 0
         print(f"{a.name} [{plan.profile}]{src}: {a.title}", file=out)
-        print(f"  grid: {len(a.envs)} env(s) x {len(a.variants)} variant(s) -> {len(it.trials)} cells, "
+        left_out = f" (+{len(it.unavailable)} unavailable)" if it.unavailable else ""
+        print(f"  grid: {len(a.envs)} env(s) x {len(a.variants)} variant(s) -> {len(it.trials)} cells{left_out}, "
               f"{it.runs} runs ({n_seeds} seeds each); {full['env_steps']:,.0f} env steps, "
               f"{full['updates']:,.0f} member-updates, ~{full['cpu_s'] / 3600:.2f} CPU-hours in all", file=out)
         if it.missing:
@@ -45,6 +46,10 @@ def print_plan(plan: Plan, out=sys.stdout, detail: bool = True) -> None:
             for m in it.missing:
                 print(f"    - {m}", file=out)
             continue
+        if it.unavailable:
+            print("  unavailable, not run (the other cells run):", file=out)
+            for m in unavailable_lines(it.unavailable):
+                print(f"    - {m}", file=out)
         status = f"MLflow: {it.finished} finished" if plan.store_checked else "MLflow: no store yet"
         print(f"  to run: {len(it.units)} trials, {todo_runs} runs; {status}"
               + (f", {it.shared} shared with an artifact above" if it.shared else "")
@@ -65,6 +70,15 @@ def print_plan(plan: Plan, out=sys.stdout, detail: bool = True) -> None:
           file=out)
     if plan.refused:
         print(f"refused (cannot run yet): {', '.join(plan.refused)}", file=out)
+
+
+def unavailable_lines(left_out: dict[tuple[str, str], list[str]]) -> list[str]:
+    """One line per reason: `<reason> [<variant> @ <env>; ...]`."""
+    by_reason: dict[str, list[str]] = {}
+    for (env, label), reasons in left_out.items():
+        for r in reasons:
+            by_reason.setdefault(r, []).append(f"{label} @ {env}")
+    return [f"{r} [{'; '.join(trials)}]" for r, trials in by_reason.items()]
 
 
 def print_stale(plan: Plan, out=sys.stdout) -> None:
