@@ -9,15 +9,21 @@ Architectures (``../shared/specs/paper-matrix.md``):
 - ``mlp``    L hidden Linear+ReLU layers of width W, then a linear head.
 - ``d2rl``   like ``mlp``, but hidden layer k >= 2 sees ``concat(h_{k-1}, x)``; the head sees h_L.
 - ``resnet`` same widths as ``mlp``; layer k >= 2 adds its input: ``h_k = relu(W_k h + b_k) + h``.
+
+Beyond the paper (issue 18), depth = number of residual blocks:
+- ``simba``  running obs normalisation, Dense, L blocks ``x + Dense(ReLU(Dense_4W(LN(x))))``, LN, head.
+- ``bronet`` ReLU(LN(Dense(x))), L blocks ``x + LN(Dense(ReLU(LN(Dense(x)))))``, head.
+`python -m d2rl.nets --params ...` prints SAC's parameter counts per architecture.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 import torch
 from torch import Tensor, nn
+from torch.nn import functional as F
 
 ARCHS: dict[str, type[Trunk]] = {}
 
@@ -270,3 +276,251 @@ def seeded_members(build: Callable[[int], nn.Module], seeds: list[int], salt: in
 
 def param_count(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
+
+
+# ---- beyond the paper: residual trunks with layer normalisation (SimBa, BroNet) ------------------------------
+# Both papers' code is JAX/Flax: LayerNorm epsilon 1e-6, zero biases, orthogonal / He-normal kernels
+# (../shared/specs/wave2-agents-envs.md). Their initialisation is part of their definition: `initialise`
+# accepts every scheme of `INITS` (an agent's `init` hyperparameter names the paper-era trunks' scheme) and
+# keeps the paper's draws, so each architecture runs at its own paper's initialisation.
+FLAX_LN_EPS = 1e-6
+"""flax.linen.LayerNorm's default epsilon (torch's is 1e-5)."""
+
+
+def _orthogonal_(layer: PackedLinear, gain: float) -> PackedLinear:
+    """Flax's ``orthogonal(gain)`` kernel for every member, zero bias."""
+    with torch.no_grad():
+        for k in range(layer.weight.shape[0]):
+            layer.weight[k] = nn.init.orthogonal_(torch.empty(layer.weight.shape[2], layer.weight.shape[1]), gain).T
+        if layer.bias is not None:
+            layer.bias.zero_()
+    return layer
+
+
+def _he_normal_(layer: PackedLinear) -> PackedLinear:
+    """Flax's ``he_normal()``: a normal truncated at 2 sd, rescaled to variance 2 / fan_in; zero bias."""
+    fan_in = layer.weight.shape[1]
+    sd = math.sqrt(2.0 / fan_in) / 0.87962566103423978  # the sd of a unit normal truncated at +-2
+    with torch.no_grad():
+        nn.init.trunc_normal_(layer.weight, std=sd, a=-2 * sd, b=2 * sd)
+        if layer.bias is not None:
+            layer.bias.zero_()
+    return layer
+
+
+class PackedLayerNorm(nn.Module):
+    """LayerNorm over the last axis with a gain and a bias per member (``[K, 1, width]``)."""
+
+    def __init__(self, width: int, members: int, eps: float = FLAX_LN_EPS):
+        super().__init__()
+        self.weight = nn.Parameter(torch.ones(members, 1, width))
+        self.bias = nn.Parameter(torch.zeros(members, 1, width))
+        self.eps = eps
+
+    def forward(self, x: Tensor) -> Tensor:
+        return torch.addcmul(self.bias, F.layer_norm(x, x.shape[-1:], eps=self.eps), self.weight)
+
+
+class RunningObsNorm(nn.Module):
+    """SimBa's running observation normalisation, ``(x - mean) / sqrt(var + 1e-8)``, statistics per member.
+
+    The statistics are Gymnasium's RunningMeanStd as scale_rl uses it (float64, count starting at 1e-4,
+    the parallel-variance update) and are buffers: they travel in the module's state_dict, hence in every
+    checkpoint, and `--resume` restores them. They change only through `update`, which the training loop
+    calls once per agent decision with the observations the members are about to act on (random start
+    included), as scale_rl's ObservationNormalizer does in ``sample_actions(training=True)``; evaluation,
+    action selection, TD targets and gradient updates only read them. `update` may cover the first d <= dim
+    features: a Q trunk's input is ``[obs, act]``, and its action features keep mean 0 and variance 1, so
+    they pass through unchanged (SimBa normalises observations only).
+    """
+
+    def __init__(self, dim: int, members: int, eps: float = 1e-8, count: float = 1e-4):
+        super().__init__()
+        self.eps = eps
+        self.register_buffer("mean", torch.zeros(members, 1, dim, dtype=torch.float64))
+        self.register_buffer("var", torch.ones(members, 1, dim, dtype=torch.float64))
+        self.register_buffer("count", torch.full((members, 1, 1), count, dtype=torch.float64))
+
+    @torch.no_grad()
+    def update(self, x: Tensor) -> None:
+        """Fold a batch ``[members, B, d]`` into the statistics of the first ``d`` features."""
+        x = x.to(torch.float64)
+        d, n = x.shape[-1], x.shape[1]
+        delta = x.mean(1, keepdim=True) - self.mean[..., :d]
+        total = self.count + n
+        m2 = self.var[..., :d] * self.count + x.var(1, unbiased=False, keepdim=True) * n
+        self.mean[..., :d] += delta * n / total
+        self.var[..., :d] = (m2 + delta.square() * self.count * n / total) / total
+        self.count.copy_(total)
+
+    def forward(self, x: Tensor) -> Tensor:
+        scale = (self.var + self.eps).rsqrt().to(x.dtype)  # var 1 gives exactly 1 in float32: pass-through
+        return (x - self.mean.to(x.dtype)) * scale
+
+
+class PaperInitTrunk(Trunk):
+    """A trunk whose initialisation is its paper's (drawn in ``__init__``): `initialise` checks the scheme's
+    name and keeps the paper's draws."""
+
+    def initialise(self, init: str) -> Trunk:
+        if init not in INITS:
+            raise ValueError(f"unknown init {init!r}; valid choices: {', '.join(INITS)}")
+        return self
+
+
+class SimBaBlock(nn.Module):
+    """SimBa's residual block: ``x + Dense_W(ReLU(Dense_4W(LayerNorm(x))))``, He-normal kernels."""
+
+    def __init__(self, width: int, members: int):
+        super().__init__()
+        self.norm = PackedLayerNorm(width, members)
+        self.up = _he_normal_(PackedLinear(width, 4 * width, members))
+        self.down = _he_normal_(PackedLinear(4 * width, width, members))
+
+    def forward(self, x: Tensor) -> Tensor:
+        return x + self.down(torch.relu(self.up(self.norm(x))))
+
+
+@register("simba")
+class SimBa(PaperInitTrunk):
+    """SimBa (Lee et al. 2024; SonyResearch/simba, scale_rl/agents/sac/sac_network.py): running observation
+    normalisation, ``Dense_W`` (orthogonal, gain 1), ``depth`` residual blocks (`SimBaBlock`), a final
+    LayerNorm and a linear head (orthogonal, gain 1). ``width`` is the paper's hidden dim (blocks expand to
+    4 x width inside). `hidden_weight` is the last block's 4W x W output kernel (srank at most W, as the
+    others' W x W)."""
+
+    version = 1
+    normalises_obs = True
+    """Has a RunningObsNorm: d2rl.validate allows it on raw state observations only (no CURL, no HER)."""
+
+    def __init__(self, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1):
+        super().__init__(in_dim, out_dim, depth, width, members)
+        self.obs_norm = RunningObsNorm(in_dim, members)
+        self.embed = _orthogonal_(PackedLinear(in_dim, width, members), 1.0)
+        self.blocks = nn.ModuleList(SimBaBlock(width, members) for _ in range(depth))
+        self.final_norm = PackedLayerNorm(width, members)
+        _orthogonal_(self.head, 1.0)
+
+    def _features(self, x: Tensor) -> Tensor:
+        return super()._features(self.obs_norm(x))  # normalise in fp32, before any bf16 cast
+
+    def features(self, x: Tensor) -> Tensor:
+        h = self.embed(x)
+        for block in self.blocks:
+            h = block(h)
+        return self.final_norm(h)
+
+    def paper_layers(self) -> list[list[PackedLinear]]:
+        return [[self.embed], *([layer] for b in self.blocks for layer in (b.up, b.down)), [self.head]]
+
+    def hidden_weight(self, member: int) -> Tensor:
+        return self.blocks[-1].down.weight[member]
+
+
+class BroNetBlock(nn.Module):
+    """BroNet's residual block: ``x + LayerNorm(Dense(ReLU(LayerNorm(Dense(x)))))``, orthogonal gain sqrt 2."""
+
+    def __init__(self, width: int, members: int):
+        super().__init__()
+        self.fc1 = _orthogonal_(PackedLinear(width, width, members), math.sqrt(2))
+        self.norm1 = PackedLayerNorm(width, members)
+        self.fc2 = _orthogonal_(PackedLinear(width, width, members), math.sqrt(2))
+        self.norm2 = PackedLayerNorm(width, members)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return x + self.norm2(self.fc2(torch.relu(self.norm1(self.fc1(x)))))
+
+
+@register("bronet")
+class BroNet(PaperInitTrunk):
+    """BroNet (Nauman et al. 2024; naumix/BiggerRegularizedOptimistic, jaxrl/networks/common.py):
+    ``ReLU(LayerNorm(Dense_W(x)))``, then ``depth`` residual blocks (`BroNetBlock`), no final LayerNorm, and a
+    linear head; every kernel orthogonal with gain sqrt 2 (the code's ``default_init``; its policy's log-std
+    head uses gain 1, ours shares the one head with the mean)."""
+
+    version = 1
+
+    def __init__(self, in_dim: int, out_dim: int, depth: int, width: int, members: int = 1):
+        super().__init__(in_dim, out_dim, depth, width, members)
+        self.embed = _orthogonal_(PackedLinear(in_dim, width, members), math.sqrt(2))
+        self.embed_norm = PackedLayerNorm(width, members)
+        self.blocks = nn.ModuleList(BroNetBlock(width, members) for _ in range(depth))
+        _orthogonal_(self.head, math.sqrt(2))
+
+    def features(self, x: Tensor) -> Tensor:
+        h = torch.relu(self.embed_norm(self.embed(x)))
+        for block in self.blocks:
+            h = block(h)
+        return h
+
+    def paper_layers(self) -> list[list[PackedLinear]]:
+        return [[self.embed], *([layer] for b in self.blocks for layer in (b.fc1, b.fc2)), [self.head]]
+
+    def hidden_weight(self, member: int) -> Tensor:
+        return self.blocks[-1].fc2.weight[member]
+
+
+def obs_norms(modules: Iterable[nn.Module]) -> list[RunningObsNorm]:
+    """Every RunningObsNorm inside ``modules`` (an agent's `modules().values()`): empty for the paper's trunks."""
+    return [m for module in modules for m in module.modules() if isinstance(m, RunningObsNorm)]
+
+
+@torch.no_grad()
+def update_obs_norms(norms: list[RunningObsNorm], obs: Tensor) -> None:
+    """Fold one training observation per seed (``[K, obs_dim]``) into every normaliser; a trunk of K*n
+    members (twin Q) gives each seed's n members the seed's observation."""
+    for norm in norms:
+        members = norm.mean.shape[0]
+        norm.update(obs[:, None].to(norm.mean.device).repeat_interleave(members // obs.shape[0], dim=0))
+
+
+# ---- parameter counts ----------------------------------------------------------------------------------------
+def trunk_params(arch: str, depth: int, width: int, in_dim: int, out_dim: int) -> int:
+    """Trainable parameters of one trunk (one member), head included, counted on the built module."""
+    with torch.random.fork_rng(devices=[]):
+        return param_count(make_net(arch, in_dim, out_dim, depth, width))
+
+
+def sac_params(arch: str, depth: int, width: int, obs_dim: int, act_dim: int) -> dict[str, int]:
+    """SAC's trainable trunk parameters per seed: policy (mean and log-std head) and twin Q (target excluded)."""
+    policy = trunk_params(arch, depth, width, obs_dim, 2 * act_dim)
+    q = 2 * trunk_params(arch, depth, width, obs_dim + act_dim, 1)
+    return {"policy": policy, "q": q, "total": policy + q}
+
+
+def _main(argv: list[str] | None = None) -> int:
+    """``python -m d2rl.nets --params --obs 17 --act 6 --width 64,128 mlp:2 d2rl:4 resnet:4 simba:1 bronet:1``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m d2rl.nets", description="SAC parameter counts per architecture")
+    ap.add_argument("--params", action="store_true", help="print the parameter counts (the only command)")
+    ap.add_argument("--obs", type=int, required=True, help="observation size (HalfCheetah-v5: 17)")
+    ap.add_argument("--act", type=int, required=True, help="action size (HalfCheetah-v5: 6)")
+    ap.add_argument("--width", required=True, help="hidden widths, comma-separated: 64,128")
+    ap.add_argument("archs", nargs="+", help=f"arch:depth, arch one of {', '.join(sorted(ARCHS))}")
+    a = ap.parse_args(argv)
+    if not a.params:
+        ap.error("nothing to do: pass --params")
+    try:
+        widths = [int(w) for w in a.width.split(",")]
+    except ValueError:
+        ap.error(f"bad --width {a.width!r}; expected comma-separated integers such as 64,128")
+    if min(widths) < 1:
+        ap.error(f"bad --width {a.width!r}; widths must be >= 1")
+    rows = []
+    for spec in a.archs:
+        arch, _, depth = spec.partition(":")
+        if arch not in ARCHS or not depth.isdigit() or int(depth) < 1:
+            ap.error(f"bad arch:depth {spec!r}; arch one of {', '.join(sorted(ARCHS))}, depth an integer >= 1")
+        rows.append((arch, int(depth)))
+    print(f"SAC trunk parameters per seed, obs {a.obs}, act {a.act} (policy + twin Q; targets excluded)")
+    print(f"{'arch':<8}{'depth':>6}{'width':>7}{'policy':>10}{'twin Q':>10}{'total':>10}")
+    for width in widths:
+        for arch, depth in rows:
+            c = sac_params(arch, depth, width, a.obs, a.act)
+            print(f"{arch:<8}{depth:>6}{width:>7}{c['policy']:>10}{c['q']:>10}{c['total']:>10}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(_main())

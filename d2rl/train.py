@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from d2rl import agents, envs, identity, runtime
+from d2rl import agents, envs, identity, nets, runtime
 from d2rl.config import RunConfig
 from d2rl.tracking import Sink, run_tags, write_json
 from d2rl.validate import validate
@@ -300,7 +300,13 @@ def start(m: Members, step: int, resets: int, sink: Sink) -> Progress:
 
 
 def choose_actions(m: Members, p: Progress) -> np.ndarray:
-    """Uniform random actions during the start steps (each member's own stream), else the exploring policy."""
+    """Uniform random actions during the start steps (each member's own stream), else the exploring policy.
+
+    First, SimBa's running observation normalisers (if any trunk has one) fold in the observations about to be
+    acted on: once per decision, in training only, random start included (scale_rl's ObservationNormalizer)."""
+    norms = nets.obs_norms(m.agent.modules().values())
+    if norms:
+        nets.update_obs_norms(norms, torch.as_tensor(p.obs))
     if p.step < agents.start_env_steps(m.hp, m.repeat):
         act_dim = m.train_envs[0].action_space.shape[0]
         return np.stack([rng.uniform(-1.0, 1.0, act_dim) for rng in m.action_rngs]).astype(np.float32)

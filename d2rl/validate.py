@@ -52,6 +52,14 @@ def validate(cfg: RunConfig) -> RunConfig:
         raise ConfigError(f"algo {cfg.algo!r} uses hindsight replay and needs goals, which {cfg.env!r} has not; "
                           f"goal-conditioned families: {', '.join(envs.GOAL_FAMILIES)} (e.g. fetch:FetchReach-v4), "
                           f"or a goal-less algorithm: {', '.join(flat)}")
+    for role in ("policy", "q"):  # SimBa's normaliser is fitted to the raw observation vector the trunk reads
+        arch = getattr(cfg, f"{role}_arch")
+        raw_states = cfg.obs == "states" and not agents.goal_conditioned(cfg.algo)
+        if getattr(nets.ARCHS[arch], "normalises_obs", False) and not raw_states:
+            flat = [a for a in agents.ALGOS if not agents.goal_conditioned(a) and a != "curl"]
+            raise ConfigError(f"{role} arch {arch!r} normalises raw state observations, which algo {cfg.algo!r} "
+                              f"with obs {cfg.obs!r} does not feed its trunks; use obs 'states' with one of: "
+                              f"{', '.join(flat)}")
     hp = agents.hp_class(cfg.algo).resolve(cfg.hp_dict)  # unknown hyperparameter names fail here
     for name in POSITIVE_HP:
         if hasattr(hp, name):

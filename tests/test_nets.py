@@ -4,7 +4,7 @@ import pytest
 import torch
 from torch import nn
 
-from d2rl.nets import ARCHS, make_net, param_count, seeded_members
+from d2rl.nets import ARCHS, PaperInitTrunk, make_net, param_count, seeded_members
 from d2rl.srank import srank, srank_of
 
 IN, OUT, W = 7, 3, 16
@@ -38,7 +38,7 @@ def test_wrong_member_axis_is_an_error():
 
 
 def test_unknown_arch_names_choices():
-    with pytest.raises(ValueError, match="valid choices: d2rl, mlp, resnet"):
+    with pytest.raises(ValueError, match=f"valid choices: {', '.join(sorted(ARCHS))}"):
         make_net("densenet", IN, OUT, 2, W)
 
 
@@ -180,7 +180,7 @@ def test_hidden_weight_is_the_block_acting_on_the_previous_hidden_layer():
     assert make_net("resnet", IN, OUT, 1, W).hidden_weight(0).shape == (IN, W)  # depth 1: the first layer
 
 
-@pytest.mark.parametrize("arch", sorted(ARCHS))
+@pytest.mark.parametrize("arch", [a for a in sorted(ARCHS) if not issubclass(ARCHS[a], PaperInitTrunk)])
 @pytest.mark.parametrize("init", ["xavier", "orthogonal"])
 def test_init_schemes_draw_each_paper_layer_per_member(arch, init):
     """Each member's layer (D2RL: the whole [h; x] weight) is drawn as one matrix; biases are zero."""
