@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
     """Write what was asked; returns (paths written, lines about what was kept and why)."""
     import pandas as pd
 
-    from analysis import claims, figures, load, stats, tables
+    from analysis import claims, figures, floor, load, stats, tables
     from analysis.select import member_runs, missing, select, unbuilt
 
     try:
@@ -181,9 +181,14 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
             out.mkdir(parents=True, exist_ok=True)
             miss.to_csv(out / "missing.csv", index=False)
             written.append(out / "missing.csv")
+            tested = {n: declared[n] for n in testing if _usable(declared[n], args.profile)}
+            rand = floor.random_table(tested, args.profile, out / "random.csv")
+            if (out / "random.csv").is_file():
+                written.append(out / "random.csv")
+            lines = floor.render(floor.checks(df, tested, args.profile, rand), args.profile)
             # a claim may read artifacts that do not test it (claim 8: Figure 2's MLPs), so all are passed
             written += claims.write_claims_and_plots(df, declared, args.profile, out, reps=args.reps or stats.REPS,
-                                                     only=only)
+                                                     only=only, floor=lines)
     return written, kept
 
 

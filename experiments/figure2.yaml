@@ -52,6 +52,19 @@ profiles:
     eval_every: 300
     eval_episodes: 2
     start_steps: 200
+  evidence:
+    note: >-
+      Issue 13's evidence budget, not the paper's: 5 seeds packed per cell, 30,000 env steps (5,000 random),
+      width 64, 10 evaluation points of 10 episodes. At this width and budget SAC's MLP-2 leaves Ant's
+      random policy behind (results/quick: 224 at 16K steps against a uniform-random -35), so the depth
+      sweep is read where learning has started, far from the paper's 1M steps. The same budget as Figures 3,
+      6a and 6b's evidence profiles, so MLP-2 and D2RL-4 on Ant are one set of runs for all four.
+    steps: 30000
+    seeds: [0, 1, 2, 3, 4]
+    width: 64
+    eval_every: 3000
+    eval_episodes: 10
+    start_steps: 5000
 notes:
   - "Gymnasium Ant-v5 replaces Ant-v2: 105 observed values (contact forces included) instead of 111 (84 always zero)."
   - "Budget 1M and evaluation every 10000 steps are our choices; the paper gives neither for this figure."

@@ -31,12 +31,17 @@ profiles:
     eval_episodes: 10
     start_steps: null
   quick:
-    note: "20 members x 7k updates ~ 140k member-updates"
-    steps: 8000
+    note: >-
+      The README's first command: a pipeline check in ~15 minutes that still shows learning, not a
+      reproduction. HalfCheetah and Hopper only (Ant, Humanoid and Walker2d barely leave the random policy
+      at this budget), 2 seeds packed, 10,000 env steps after a 1,000-step random start, width 64,
+      10 evaluation points of 5 episodes.
+    envs: [gym:HalfCheetah-v5, gym:Hopper-v5]
+    steps: 10000
     seeds: [0, 1]
     width: 64
-    eval_every: 4000
-    eval_episodes: 3
+    eval_every: 1000
+    eval_episodes: 5
     start_steps: 1000
   smoke:
     steps: 600
@@ -47,12 +52,12 @@ profiles:
     start_steps: 200
   evidence:
     note: >-
-      Issue 13's evidence budget, not the paper's: 5 seeds packed in one process per cell, 30,000 env steps,
-      width 64, evaluation every 3,000 steps (10 points) of 10 episodes. Only HalfCheetah, Hopper and Walker2d:
-      SAC at width 64 does not leave Ant's random-policy level within this budget (results/quick: Ant
-      curves between -130 and 330 at 16K steps) and Humanoid needs far more; the 10,000-step random start of the SAC code would leave two thirds, so 5,000 here.
-      Wall time measured by the sweep is in results/evidence/figure3-sweep.log.
-    envs: [gym:HalfCheetah-v5, gym:Hopper-v5, gym:Walker2d-v5]
+      Issue 13's evidence budget, not the paper's: 5 seeds packed in one process per cell, 30,000 env steps
+      (5,000 random: the SAC code's 10,000 would leave two thirds), width 64, evaluation every 3,000 steps
+      (10 points) of 10 episodes. Humanoid is left out: SAC needs far more than 30,000 steps there. Ant's runs
+      are Figure 2's MLP-2 and D2RL-4 (the same budget, the same runs). Wall time measured by the sweep is in
+      results/evidence/figure3-sweep.log.
+    envs: [gym:Ant-v5, gym:HalfCheetah-v5, gym:Hopper-v5, gym:Walker2d-v5]
     steps: 30000
     seeds: [0, 1, 2, 3, 4]
     width: 64

@@ -48,5 +48,16 @@ profiles:
     eval_every: 300
     eval_episodes: 2
     start_steps: 200
+  evidence:
+    note: >-
+      Issue 13's evidence budget: Figure 2's evidence profile (30,000 steps, 5 seeds, width 64, 10 points of
+      10 episodes), so Neither and Both are Figure 2's MLP-2 and D2RL-4 runs and only Policy-only and Q-only
+      are new.
+    steps: 30000
+    seeds: [0, 1, 2, 3, 4]
+    width: 64
+    eval_every: 3000
+    eval_episodes: 10
+    start_steps: 5000
 notes:
   - "'Neither' is the MLP-2 baseline and 'Both' is D2RL-4: the same configs as Figure 2's MLP-2 and D2RL-4, so with equal profiles the runs are shared (same config_hash)."

@@ -167,9 +167,10 @@ def test_unknown_and_missing_profile(tmp_path, arts):
 def test_evidence_is_an_optional_profile(tmp_path, arts):
     """A file without `evidence` loads; one that declares it gets its trials; `paper` stays required."""
     assert "evidence" in E.PROFILES and "evidence" not in E.REQUIRED_PROFILES
-    assert "evidence" not in arts["figure2"].profiles
+    without = E.load("figure2", _write(tmp_path, "figure2", lambda r: r["profiles"].pop("evidence", None)))
+    assert "evidence" not in without.profiles
     with pytest.raises(ConfigError, match="unknown profile 'evidence' for figure2; valid profiles: paper, quick"):
-        arts["figure2"].trials("evidence")
+        without.trials("evidence")
 
     def add_evidence(r):
         r["profiles"]["evidence"] = {**r["profiles"]["quick"], "seeds": [0, 1, 2, 3, 4]}
@@ -336,3 +337,43 @@ def test_figure5_runs_its_built_panels(tmp_path, monkeypatch, arts):
     for (env, label), reasons in arts["figure5"].unavailable("quick").items():
         assert f"{label} @ {env}" in out and all(r in out for r in reasons)
     assert not (tmp_path / "results").exists()
+
+
+# ---- a profile that runs some of the envs --------------------------------------------------------
+def test_profile_envs_restrict_the_grid(arts):
+    """Figure 3's quick profile runs HalfCheetah and Hopper only: its trials, and the artifact as that profile
+    sees it (what the sweep, the figures and the claims use), hold those envs and no other."""
+    a = arts["figure3"]
+    keep = ["gym:HalfCheetah-v5", "gym:Hopper-v5"]
+    assert list(a.profile("quick").envs) == keep
+    q = a.for_profile("quick")
+    assert q.envs == keep and {t.env for t in q.trials("quick")} == set(keep)
+    assert len(q.trials("quick")) == 2 * len(a.variants)
+    assert a.for_profile("paper") is a and len(a.trials("paper")) == 10  # the paper profile runs all five
+
+
+def test_profile_envs_follow_a_reused_artifact(arts):
+    """Table 3 reuses Figure 4's runs: under Figure 4's evidence profile it reads the same three envs."""
+    t3 = arts["table3"].for_profile("evidence")
+    f4 = arts["figure4"].for_profile("evidence")
+    assert t3.envs == [e for e in arts["table3"].envs if e in f4.envs] and len(f4.envs) == 3
+    assert {x.env for x in t3.trials("evidence")} == set(f4.envs)
+
+
+def test_profile_envs_unknown_env_is_named(tmp_path):
+    d = _write(tmp_path, "figure3", lambda r: r["profiles"]["quick"].update(envs=["gym:Hopper-v5", "gym:Ant-v9"]))
+    with pytest.raises(ConfigError, match=r"profiles\.quick\.envs.*'gym:Ant-v9' is not one of this artifact's envs"):
+        E.load("figure3", d)
+
+
+def test_evidence_runs_are_shared_on_ant(arts):
+    """Figures 2, 3 and 6a read the same SAC MLP-2 and D2RL-4 runs on Ant at the evidence budget (one set of
+    runs, not three), and Figure 6b shares D2RL-4: the budgets and hyperparameters agree exactly."""
+    f2 = arts["figure2"].member_hashes("evidence")
+    by = {(lab, s): h for h, (lab, env, s) in f2.items()}
+    f3 = {(lab, s): h for h, (lab, env, s) in arts["figure3"].member_hashes("evidence").items() if env == "gym:Ant-v5"}
+    f6a = {(lab, s): h for h, (lab, env, s) in arts["figure6a"].member_hashes("evidence").items()}
+    f6b = {(lab, s): h for h, (lab, env, s) in arts["figure6b"].member_hashes("evidence").items()}
+    for s in range(5):
+        assert f3[("SAC", s)] == by[("MLP-2", s)] == f6a[("Neither", s)]
+        assert f3[("SAC-D2RL", s)] == by[("D2RL-4", s)] == f6a[("Both", s)] == f6b[("D2RL-4", s)]
