@@ -55,3 +55,17 @@ def test_episode_is_fifty_steps():
         assert not term
     assert n == 50
     env.close()
+
+
+def test_gym_family_refuses_goal_envs_whatever_was_imported():
+    """A goal-less algorithm never gets a goal env's dict observations through `gym:`: refused before and after
+    gymnasium-robotics has registered its ids in this process (a fetch env built first registers them)."""
+    from d2rl import envs
+
+    for spec in ("gym:FetchReach-v4", "gym:AntMaze_UMaze-v5"):
+        with pytest.raises(ConfigError, match="goal-conditioned env with dict observations.*families: fetch"):
+            envs.check_spec(spec)
+    FetchEnv("FetchReach-v4", seed=0).close()
+    with pytest.raises(ConfigError, match="for this task use fetch:FetchReach-v4"):
+        envs.check_spec("gym:FetchReach-v4")
+    assert envs.check_spec("gym:Pendulum-v1") == ("gym", "Pendulum-v1")

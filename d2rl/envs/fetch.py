@@ -39,6 +39,32 @@ def _register() -> None:
     gym.register_envs(gymnasium_robotics)
 
 
+def gym_id_problem(env_id: str) -> str | None:
+    """Why a Gymnasium id cannot run in the `gym` family although Gymnasium knows it: a gymnasium-robotics goal
+    env (Fetch, AntMaze, PointMaze, Shadow Hand, ...) gives dict observations (observation, achieved_goal,
+    desired_goal) that a goal-less algorithm cannot take. None when there is no such problem."""
+    from gymnasium.envs.registration import load_env_creator
+
+    spec = gym.registry.get(env_id)
+    if spec is None or str(spec.entry_point).startswith("gymnasium_robotics"):
+        _register()  # its ids are known only once gymnasium-robotics is imported
+        spec = gym.registry.get(env_id)
+    if spec is None or not str(spec.entry_point).startswith("gymnasium_robotics"):
+        return None
+    from gymnasium_robotics.core import GoalEnv
+
+    creator = load_env_creator(spec.entry_point)
+    if not (isinstance(creator, type) and issubclass(creator, GoalEnv)):
+        return None
+    from d2rl.envs import GOAL_FAMILIES
+
+    task = env_id.split("-", 1)[0]
+    use = f"; for this task use fetch:{task}-{VERSION}" if task in TASKS else ""
+    return (f"gym:{env_id} is a goal-conditioned env with dict observations (observation, achieved_goal, "
+            f"desired_goal), which the gym family does not take{use} (goal-conditioned families: "
+            f"{', '.join(GOAL_FAMILIES)})")
+
+
 def package_version() -> str:
     from importlib.metadata import version
 
