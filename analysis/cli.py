@@ -145,6 +145,10 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
                 kept.append(f"{csv_path}: kept the rows of {old['run'].nunique()} run(s) not in {source}")
         written.append(load.write_runs_csv(table, out))
 
+    # the uniform-random policy's score per env (measured once, cached in random.csv): figures draw it, claims
+    # check that each baseline has left it behind
+    rand = floor.random_table({n: a for n, a in arts.items() if _usable(a, args.profile)}, args.profile,
+                              out / "random.csv")
     for name, a in arts.items():
         wants = (a.kind == "figure" and args.command in ("figures", "all")) or (
             a.kind == "table" and args.command in ("tables", "all"))
@@ -162,7 +166,8 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
         pieces = unbuilt(a, args.profile)
         where = source + stale_note(df, a, args.profile)
         if a.kind == "figure":
-            written += figures.plot_figure(sel, a, out, source=where, unbuilt=pieces)
+            written += figures.plot_figure(sel, a, out, source=where, unbuilt=pieces,
+                                           random=floor.means(rand, a, args.profile))
         else:
             written += tables.write_table(sel, a, args.profile, out, source=where, unbuilt=pieces)
 
@@ -182,7 +187,7 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
             miss.to_csv(out / "missing.csv", index=False)
             written.append(out / "missing.csv")
             tested = {n: declared[n] for n in testing if _usable(declared[n], args.profile)}
-            rand = floor.random_table(tested, args.profile, out / "random.csv")
+            rand = floor.random_table(tested, args.profile, out / "random.csv")  # claim-only artifacts: measured
             if (out / "random.csv").is_file():
                 written.append(out / "random.csv")
             lines = floor.render(floor.checks(df, tested, args.profile, rand), args.profile)

@@ -74,11 +74,13 @@ def figure_panels(artifact: Any) -> list[tuple[str, str, list[str]]]:
 
 
 def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | None = None,
-                source: str | None = None, unbuilt: dict[tuple[str, str], list[str]] | None = None) -> list[Path]:
+                source: str | None = None, unbuilt: dict[tuple[str, str], list[str]] | None = None,
+                random: dict[str, float] | None = None) -> list[Path]:
     """Write ``<out_dir>/<artifact.name>.png`` and ``.pdf``; returns the paths.
 
-    ``source`` (the store or table read) and ``unbuilt`` (``select.unbuilt``) say why a panel or curve is empty."""
-    fig = draw_figure(sel, artifact, metric, source, unbuilt)
+    ``source`` (the store or table read) and ``unbuilt`` (``select.unbuilt``) say why a panel or curve is empty;
+    ``random`` (env -> the uniform-random policy's mean, ``analysis.floor``) is drawn as a dotted line."""
+    fig = draw_figure(sel, artifact, metric, source, unbuilt, random)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{artifact.name}.png", out_dir / f"{artifact.name}.pdf"]
     for p in paths:
@@ -88,7 +90,7 @@ def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | N
 
 
 def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, source: str | None = None,
-                unbuilt: dict[tuple[str, str], list[str]] | None = None) -> Any:
+                unbuilt: dict[tuple[str, str], list[str]] | None = None, random: dict[str, float] | None = None) -> Any:
     """The figure of ``plot_figure``, not saved (the caller closes it)."""
     metric = metric or artifact.metric
     data = curves(sel, metric)
@@ -126,6 +128,8 @@ def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, sou
             if int(d["dropped"].iloc[0]):
                 notes.append(f"{env_label(env)}/{label}: {int(d['dropped'].iloc[0])} evaluation step(s) "
                              "not shared by all seeds left out")
+        if not d_env.empty and env in (random or {}):
+            ax.axhline(random[env], color="gray", ls=":", lw=1.2, label="uniform random")
         if d_env.empty:
             why = empty_reason(env, labels, unbuilt, source)
             if all((env, lab) in (unbuilt or {}) for lab in labels):
