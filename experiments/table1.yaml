@@ -113,6 +113,24 @@ profiles:
     score_steps: [300]
     hp:
       curl: {batch_size: 8, start_steps: 30}      # decisions
+  evidence:
+    note: >-
+      Issue 13's evidence budget, not the paper's: SAC from states only (MLP-2, ResNet-4, D2RL-4: claims 3 and
+      4 for SAC), because CURL's conv encoder costs ~13 ms per sample per update on these CPUs (results/quick:
+      28.6 min for 1,600 steps of 36 trials), far beyond a sitting at any budget that learns from pixels. Four of
+      the six tasks, those SAC from states learns soonest (paper Table 1, 100K column: cartpole-swingup 717,
+      reacher-easy 752, ball_in_cup-catch 867, finger-spin 459); 5 seeds packed, 30,000 env steps (action
+      repeat 1), width 64 (the paper: 1024), 10 evaluation points of 10 episodes; the 15,000 and 30,000 scores
+      stand in for 100K and 500K.
+    envs: [dmc:finger-spin, dmc:cartpole-swingup, dmc:reacher-easy, dmc:ball_in_cup-catch]
+    variants: [SAC, SAC-ResNet, SAC-D2RL]
+    steps: 30000
+    seeds: [0, 1, 2, 3, 4]
+    width: 64
+    eval_every: 3000
+    eval_episodes: 10
+    start_steps: 1000
+    score_steps: [15000, 30000]
 notes:
   - "Pixels: 100x100 renders cropped to 84x84, frame stack 3, action repeat per the paper's CURL table (2 finger-spin, walker-walk; 8 cartpole-swingup; 4 otherwise): the env family default, so action_repeat stays 0 here."
   - "Steps count environment steps (after action repeat), as the paper's '100K step score' does."

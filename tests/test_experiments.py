@@ -377,3 +377,19 @@ def test_evidence_runs_are_shared_on_ant(arts):
     for s in range(5):
         assert f3[("SAC", s)] == by[("MLP-2", s)] == f6a[("Neither", s)]
         assert f3[("SAC-D2RL", s)] == by[("D2RL-4", s)] == f6a[("Both", s)] == f6b[("D2RL-4", s)]
+
+
+def test_profile_variants_restrict_the_grid_and_the_pair(arts):
+    """Table 1's evidence runs SAC from states only: CURL's variants, and the comparisons that need them, are
+    left out, and the declared pair becomes the first kept comparison (SAC vs SAC-D2RL)."""
+    a = arts["table1"].for_profile("evidence")
+    assert a.labels == ["SAC", "SAC-ResNet", "SAC-D2RL"]
+    assert (a.baseline, a.treatment) == ("SAC", "SAC-D2RL")
+    assert all("CURL" not in b and "CURL" not in t for b, t in a.comparisons) and a.comparisons
+    assert {t.variant.label for t in a.trials("evidence")} == set(a.labels) and len(a.trials("evidence")) == 12
+
+
+def test_profile_variants_unknown_label_is_named(tmp_path):
+    d = _write(tmp_path, "figure3", lambda r: r["profiles"]["quick"].update(variants=["SAC", "SAC-D2RL8"]))
+    with pytest.raises(ConfigError, match=r"profiles\.quick\.variants.*'SAC-D2RL8' is not one of this artifact's"):
+        E.load("figure3", d)

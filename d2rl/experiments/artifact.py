@@ -114,14 +114,27 @@ class Artifact:
         return self.profiles[name]
 
     def for_profile(self, name: str) -> Artifact:
-        """This artifact as profile `name` runs it: only the envs (and panels) the profile declares, so that the
-        sweep, its figures and its claims all see the same grid; itself when the profile runs every env."""
-        keep = self.profile(name).envs
-        if not keep:
+        """This artifact as profile `name` runs it: only the envs and variants the profile declares (and the
+        panels and comparisons left among them), so that the sweep, its figures and its claims all see the same
+        grid; itself when the profile runs everything. A dropped baseline/treatment pair is replaced by the
+        first declared comparison the profile keeps."""
+        prof = self.profile(name)
+        if not prof.envs and not prof.variants:
             return self
+        envs = [e for e in self.envs if not prof.envs or e in prof.envs]
+        labels = [v for v in self.labels if not prof.variants or v in prof.variants]
+        comps = [(b, t) for b, t in self.comparisons if b in labels and t in labels]
+        base, treat = self.baseline, self.treatment
+        if base not in labels or treat not in labels:
+            if not comps:
+                raise ConfigError(f"{self.name}: profile {name!r} keeps no declared comparison of its variants")
+            base, treat = comps[0]
+        panels = [{**p, "variants": [v for v in p["variants"] if v in labels]} for p in self.panels
+                  if p["env"] in envs]
         reused = self.reused.for_profile(name) if self.reused is not None else None
-        return replace(self, envs=[e for e in self.envs if e in keep],
-                       panels=[p for p in self.panels if p["env"] in keep], reused=reused)
+        return replace(self, envs=envs, variants=[v for v in self.variants if v.label in labels],
+                       comparisons=comps, baseline=base, treatment=treat,
+                       panels=[p for p in panels if p["variants"]], reused=reused)
 
     def grid(self) -> list[tuple[str, Variant]]:
         """(env, variant) pairs in display order: env-major, variants in declaration order."""

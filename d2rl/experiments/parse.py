@@ -190,7 +190,7 @@ def load_file(path: str | Path, directory: str | Path | None = None, _stack: tup
         if not isinstance(raw_profiles, dict):
             raise fail(where, f"profiles must be a mapping with profiles {', '.join(REQUIRED_PROFILES)}")
         check_keys(raw_profiles, f"{where}: profiles", PROFILES, REQUIRED_PROFILES)
-        profiles = {p: parse_profile(p, raw_profiles[p], f"{where}: profiles.{p}", algos, set(envs))
+        profiles = {p: parse_profile(p, raw_profiles[p], f"{where}: profiles.{p}", algos, set(envs), set(labels))
                     for p in PROFILES if p in raw_profiles}
 
     return Artifact(

@@ -21,7 +21,7 @@ PROFILES = REQUIRED_PROFILES + OPTIONAL_PROFILES
 """Every profile name a file may declare and `--profile` may ask for."""
 PROFILE_KEYS = (
     "steps", "seeds", "width", "policy_width", "q_width", "eval_every", "eval_episodes", "start_steps",
-    "score_steps", "hp", "env_steps", "render_quality", "envs", "note",
+    "score_steps", "hp", "env_steps", "render_quality", "envs", "variants", "note",
 )
 PROFILE_REQUIRED = ("steps", "seeds", "eval_every", "eval_episodes")
 
@@ -55,6 +55,8 @@ class Profile:
     """Pixel renders of this profile's runs (RunConfig.render_quality)."""
     envs: tuple[str, ...] = ()
     """The artifact's envs this profile runs, when a reduced budget affords only some ((): all of them)."""
+    variants: tuple[str, ...] = ()
+    """The variant labels this profile runs ((): all); Table 1's evidence leaves out CURL from pixels."""
     note: str = ""
 
     def steps_for(self, env: str) -> int:
@@ -70,7 +72,8 @@ class Profile:
         return out
 
 
-def parse_profile(name: str, d: Any, where: str, algos: set[str], envs: set[str]) -> Profile:
+def parse_profile(name: str, d: Any, where: str, algos: set[str], envs: set[str],
+                  labels: set[str] | None = None) -> Profile:
     d = check_keys(d, where, PROFILE_KEYS, PROFILE_REQUIRED)
     steps = read_int(d["steps"], f"{where}.steps")
     seeds = check_seeds(d["seeds"], f"{where}.seeds")
@@ -101,6 +104,13 @@ def parse_profile(name: str, d: Any, where: str, algos: set[str], envs: set[str]
             raise fail(f"{where}.envs", f"{e!r} is not one of this artifact's envs: {', '.join(sorted(envs))}")
     if len(set(only)) != len(only):
         raise fail(f"{where}.envs", f"duplicate envs in {list(only)}")
+    kept = tuple(read_list(d.get("variants", []), f"{where}.variants", False))
+    for lab in kept:
+        if labels is not None and lab not in labels:
+            raise fail(f"{where}.variants",
+                       f"{lab!r} is not one of this artifact's variants: {', '.join(sorted(labels))}")
+    if len(set(kept)) != len(kept):
+        raise fail(f"{where}.variants", f"duplicate variants in {list(kept)}")
     all_steps = {steps, *env_steps.values()}
     score = d.get("score_steps", [max(all_steps)])
     score = [read_int(s, f"{where}.score_steps[{i}]") for i, s in enumerate(read_list(score, f"{where}.score_steps"))]
@@ -133,4 +143,4 @@ def parse_profile(name: str, d: Any, where: str, algos: set[str], envs: set[str]
     return Profile(name=name, steps=steps, seeds=seeds, policy_width=pw, q_width=qw, eval_every=eval_every,
                    eval_episodes=eval_episodes, start_steps=start, score_steps=score, hp=dict(hp),
                    env_steps={k: int(v) for k, v in env_steps.items()}, render_quality=quality,
-                   envs=only, note=str(d.get("note", "")))
+                   envs=only, variants=kept, note=str(d.get("note", "")))
