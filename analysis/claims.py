@@ -31,6 +31,7 @@ CLAIMS: dict[int, str] = {
     7: "D2RL on both networks beats either alone; Q-only beats policy-only (Figure 6a).",
     8: "Deeper D2RL (8) is only moderately worse than 4 (Figure 6b).",
     9: "D2RL helps on manipulation and hierarchical tasks (Figures 5, 7).",
+    10: "Beyond the paper: which architecture wins at this budget (D2RL beside SimBa and BroNet, issue 18).",
 }
 SRANK_METRICS = ("srank/policy_features", "srank/policy_weights", "srank/q_features", "srank/q_weights")
 
@@ -488,9 +489,25 @@ def tests_claim8(ctx: Context) -> list[SubTest]:
     return [_diff_sub(what, iv, n, "MLP drop − D2RL drop", budgets, cover)]
 
 
+def tests_winner(ctx: Context) -> list[SubTest]:
+    """Claim 10: per (algo, obs) group, the variant of highest IQM (normalised score, final step) wins if
+    P(it > Y) lies above 0.5 for every other variant Y; a reversed P would mean it was not the best."""
+    sc = ctx.scores(ctx.final)
+    out = []
+    for g in groups(ctx.artifact):
+        iqms = {v.label: stats.iqm(sc, v.label, reps=ctx.reps)[0] for v in g}
+        scored = [label for label, iv in iqms.items() if iv is not None]
+        if len(scored) < 2:
+            out.append(_missing_variant("two scored variants of one algorithm", ctx))
+            continue
+        best = max(scored, key=lambda label: iqms[label].point)
+        out += [_sub(ctx.poi(best, y, ctx.final), ctx, prefix=f"highest IQM {best}: ") for y in scored if y != best]
+    return out
+
+
 TESTS: dict[int, Callable[[Context], list[SubTest]]] = {
     1: tests_claim1, 2: tests_dense, 3: tests_claim3, 4: tests_claim4, 5: tests_claim5,
-    6: tests_claim6, 7: tests_claim7, 8: tests_claim8, 9: tests_declared,
+    6: tests_claim6, 7: tests_claim7, 8: tests_claim8, 9: tests_declared, 10: tests_winner,
 }
 
 

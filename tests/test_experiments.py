@@ -33,7 +33,8 @@ def arts():
 
 
 def test_all_ten_load(arts):
-    assert list(arts) == list(E.ARTIFACTS)
+    assert list(arts)[: len(E.ARTIFACTS)] == list(E.ARTIFACTS)  # the paper's ten first, then ours (modern)
+    assert set(arts) - set(E.ARTIFACTS) <= {"modern"}
     for name, a in arts.items():
         raw = yaml.safe_load((REPO / "experiments" / f"{name}.yaml").read_text())
         assert raw["name"] == name and a.kind in E.KINDS and a.claims and a.title

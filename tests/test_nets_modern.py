@@ -282,3 +282,28 @@ def test_simba_refuses_inputs_that_are_not_raw_states(change, match):
         validate(TINY.replace(**change))
     validate(TINY.replace(q_arch="mlp", q_depth=2, algo="td3", hp=()))  # raw states under another agent: fine
     assert "sac" in agents.ALGOS
+
+
+# ---- claim 10 (analysis/claims.py): which architecture wins at this budget --------------------------------
+def _race(levels: dict[str, float]):
+    from test_analysis import FakeArtifact
+    from test_analysis_rules import ANT, HOP, V, grid, prof, table
+
+    variants = [V(label, label.lower(), 1) for label in levels]
+    art = FakeArtifact("modern", "figure", claims=[10], variants=variants, baseline=variants[0].label,
+                       treatment=variants[1].label, envs=[ANT, HOP], profiles=prof())
+    df = table(grid({(label, e): level for label, level in levels.items() for e in (ANT, HOP)}))
+    from analysis import claims
+
+    res, _ = claims.evaluate(df, {"modern": art}, "quick", reps=300, only=[10])
+    return res[0]
+
+
+def test_claim10_names_the_winner_only_when_it_beats_every_other():
+    from analysis.stats import INCONCLUSIVE, SUPPORTED
+
+    clear = _race({"MLP": 10.0, "D2RL": 40.0, "SimBa": 90.0})
+    assert clear.verdict == SUPPORTED and clear.artifacts == ["modern"]
+    assert len(clear.tests) == 2 and all("highest IQM SimBa" in t.text for t in clear.tests)
+    tie = _race({"MLP": 10.0, "D2RL": 90.0, "SimBa": 90.0})  # two at the top: no winner at this budget
+    assert tie.verdict == INCONCLUSIVE

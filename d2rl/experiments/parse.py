@@ -24,8 +24,8 @@ from d2rl.experiments.checks import (
 from d2rl.experiments.profiles import PROFILES, REQUIRED_PROFILES, Profile, parse_profile
 
 KINDS = ("figure", "table")
-CLAIMS = range(1, 10)
-"""Claim numbers of ../shared/specs/paper-matrix.md."""
+CLAIMS = range(1, 11)
+"""Claim numbers of ../shared/specs/paper-matrix.md (1-9), and 10, ours beyond the paper (analysis/claims.py)."""
 _TOP_KEYS_REQUIRED = ("name", "kind", "title", "claims", "metric", "envs", "variants", "baseline", "treatment")
 _TOP_KEYS_OPTIONAL = (
     "metrics", "comparisons", "panels", "hyperparameters", "paper_values", "paper_source", "reuses", "profiles",
