@@ -25,7 +25,9 @@ File format (top-level keys; * = required):
   envs* (specs `<family>:<id>`), variants* (list of {label, algo, obs, policy_arch, policy_depth,
   q_arch, q_depth}, all required), baseline*, treatment* (variant labels),
   comparisons ([[baseline, treatment], ...]; default the one pair),
-  panels ([{title, env, variants: [labels]}]; when given, only these env x variant pairs run),
+  panels ([{title, env, variants: [labels], unavailable: <reason>}]; when given, only these env x variant pairs
+  run; a panel with `unavailable` is left out of every sweep, its reason shown in the plan and drawn in the
+  figure, as is a trial whose algorithm or env family is not built: the artifact's other trials still run),
   hyperparameters ([{algo, source, values: {name: value}, envs: [specs], note}]: general groups of one
   algorithm may not set a name twice; a group with `envs` overrides the general ones on those envs),
   paper_values ({block: {env: {variant: {mean, sd, bold} | number}}}, block = score step or network;
