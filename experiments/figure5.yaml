@@ -1,7 +1,8 @@
 # Figure 5 of the paper: manipulation and locomotion beyond Gym. Each panel has its own
 # algorithm: SAC on Fetch Reach, Fetch Slide, Jaco Reach and Baxter block join+lift; DDPG+HER on
-# Fetch Slide; HIRO on AntMaze. Several families and algorithms are declared before they are
-# built: `d2rl-sweep reproduce --figure 5` refuses (naming what is missing) until they are.
+# Fetch Slide; HIRO on AntMaze. A panel whose algorithm or env family is not built yet, or that
+# declares `unavailable: <reason>`, is left out: `d2rl-sweep reproduce --figure 5` runs the other
+# panels and names it with its reason, and the figure draws it empty with that reason.
 name: figure5
 kind: figure
 title: "Manipulation and locomotion: baseline vs D2RL (SAC, DDPG+HER, HIRO)"
