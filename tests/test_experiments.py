@@ -124,9 +124,12 @@ def test_quick_budgets_fit_the_machine(arts):
 def test_missing_names_unbuilt_pieces(arts):
     for name in ("figure2", "figure3", "figure4", "figure6a", "figure6b", "figure7", "table2", "table3"):
         assert arts[name].missing("smoke") == [], name
-    text = "\n".join(arts["figure5"].missing("paper"))
-    for piece in ("'antmaze'", "'robosuite'", "'hiro'"):
-        assert piece in text
+    fig5 = arts["figure5"]
+    assert fig5.errors("paper") == []
+    # the Baxter panel (robosuite) cannot run here: its family is unbuilt or the panel is declared unavailable
+    baxter = {("robosuite:TwoArmLift", v) for v in ("SAC", "SAC-D2RL")}
+    assert baxter <= set(fig5.unavailable("paper"))
+    assert "robosuite" in "\n".join(fig5.missing("paper"))
 
 
 # ---- strictness ----------------------------------------------------------------------------------
