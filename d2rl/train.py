@@ -21,6 +21,7 @@ import math
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -212,8 +213,12 @@ def restore(m: Members, path: Path) -> tuple[int, list[str], int]:
 
 # ---- training ----------------------------------------------------------------------------------------
 def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: bool = True,
-          progress: bool = True, tags: dict[str, str] | None = None) -> list[dict]:
-    """Train every member of ``cfg.seeds``; return one summary per member."""
+          progress: bool = True, tags: dict[str, str] | None = None,
+          on_checkpoint: Callable[[Path, int], None] | None = None) -> list[dict]:
+    """Train every member of ``cfg.seeds``; return one summary per member.
+
+    ``on_checkpoint(path, step)`` is called after each checkpoint is written (the sweep hands it to Ray Tune's
+    storage, where any node resumes it)."""
     validate(cfg)
     runtime.configure()
     m = build(cfg)
@@ -223,7 +228,7 @@ def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: b
         step, run_ids, resets = restore(m, ckpt)
     run_ids = sink.open(cfg, tags or {}, run_params(m), run_ids=run_ids)
     try:
-        return _loop(m, sink, run_ids, step, resets, ckpt, progress)
+        return _loop(m, sink, run_ids, step, resets, ckpt, progress, on_checkpoint)
     except BaseException as e:  # a crash marks the runs FAILED (a SIGKILL leaves them RUNNING: resumable)
         for k in range(m.K):
             try:
@@ -234,7 +239,7 @@ def train(cfg: RunConfig, sink: Sink, *, ckpt_dir: Path | None = None, resume: b
 
 
 def _loop(m: Members, sink: Sink, run_ids: list[str], step: int, resets: int, ckpt: Path | None,
-          progress: bool) -> list[dict]:
+          progress: bool, on_checkpoint: Callable[[Path, int], None] | None = None) -> list[dict]:
     cfg = m.cfg
     p = start(m, step, resets, sink)
     bar = _progress_bar(m, step) if progress else None
@@ -258,6 +263,8 @@ def _loop(m: Members, sink: Sink, run_ids: list[str], step: int, resets: int, ck
                 log_eval(m, p, sink, scores, bar)
                 if ckpt is not None:
                     save_checkpoint(m, p, run_ids, ckpt)
+                    if on_checkpoint is not None:
+                        on_checkpoint(ckpt, p.step)
         with clock("log"):
             if bar is not None:
                 bar.update(p.step - prev)

@@ -1,4 +1,11 @@
-"""Where a sweep's trial checkpoints live: `<results>/checkpoints/<store key>/<trial hash>/`.
+"""Where a sweep's trial checkpoints live.
+
+On one machine (the default): `<results>/checkpoints/<store key>/<trial hash>/checkpoint.pt`, written in place.
+With `--storage` (a cluster): Ray Tune's storage, `<storage>/<store key>/<sweep>/<trial hash>/checkpoint_<n>/`.
+The trial trains into a folder on its own node and reports each checkpoint to Tune (`tune.report(...,
+checkpoint=...)`), which copies it to the storage (a folder every node mounts, or an object-store URI); a trial
+Tune retries, on any node, starts from `tune.get_checkpoint()`, and a trial of a later sweep from the newest
+checkpoint of its trial hash that an earlier sweep of the store left there (`newest_stored`).
 
 A checkpoint names the MLflow runs it continues, so it belongs to one store (tracking URI and experiment): the
 store key keeps the checkpoints of two stores apart. A checkpoint that still names runs its store does not hold
@@ -84,3 +91,65 @@ def set_aside_orphans(root: Path, cfgs: list[RunConfig], client) -> list[str]:
             folder.rename(aside)
             notes.append(f"checkpoint {ckpt} {why}: set aside as {aside}; that trial starts fresh")
     return notes
+
+
+# ---- on Ray Tune's storage (--storage) ----------------------------------------------------------------------
+CHECKPOINT_FILE = "checkpoint.pt"
+
+
+def is_uri(storage: str) -> bool:
+    """An object-store or remote filesystem URI (s3://, gs://, hdfs://, ...), not a folder path."""
+    return "://" in storage and not storage.startswith("file://")
+
+
+def storage_root(storage: str, uri: str, experiment: str) -> str:
+    """Tune's `storage_path` for one store's sweeps: `<storage>/<store key>` (a folder is made absolute)."""
+    base = storage.rstrip("/") if is_uri(storage) else str(Path(storage.removeprefix("file://")).resolve())
+    return f"{base}/{store_key(uri, experiment)}"
+
+
+def to_report(folder: Path, step: int, trial_hash: str):
+    """The local checkpoint folder as a Tune checkpoint, its step and trial in its metadata (`newest_stored`)."""
+    from ray import tune
+
+    ckpt = tune.Checkpoint.from_directory(folder)
+    ckpt.set_metadata({"step": int(step), "trial_hash": trial_hash})
+    return ckpt
+
+
+def newest_stored(root: str, trial_hash: str):
+    """The checkpoint with the most steps among those earlier sweeps left for `trial_hash` under `root`
+    (`<root>/<sweep>/<trial hash>/checkpoint_<n>`), read through Ray's checkpoint class; None if there is none."""
+    import pyarrow.fs as pafs
+    from ray import tune
+
+    fs, base = pafs.FileSystem.from_uri(root)
+
+    def folders(path: str) -> list[str]:
+        try:
+            return [i.path for i in fs.get_file_info(pafs.FileSelector(path)) if i.type == pafs.FileType.Directory]
+        except (FileNotFoundError, OSError):
+            return []
+
+    best, best_step = None, -1
+    for sweep in folders(base):
+        for folder in folders(f"{sweep}/{trial_hash}"):
+            if not folder.rsplit("/", 1)[-1].startswith("checkpoint_"):
+                continue
+            ckpt = tune.Checkpoint(folder, filesystem=fs)
+            try:
+                meta = ckpt.get_metadata()
+            except (OSError, ValueError):  # a copy cut short: the next one will do
+                continue
+            if meta.get("trial_hash") == trial_hash and int(meta.get("step", -1)) > best_step:
+                best, best_step = ckpt, int(meta["step"])
+    return best
+
+
+def check_runs(folder: Path, client) -> str | None:
+    """None when the checkpoint in `folder` names runs the store holds, else why it cannot continue them."""
+    try:
+        missing = _missing(client, _run_ids(folder / CHECKPOINT_FILE))
+    except Exception as e:  # noqa: BLE001 - truncated or foreign file: train could not resume from it either
+        return f"cannot be read ({type(e).__name__}: {str(e)[:200]})"
+    return f"names MLflow run(s) {', '.join(missing)} that the store does not hold" if missing else None

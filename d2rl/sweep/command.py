@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from d2rl.config import ConfigError
 from d2rl.experiments import PROFILES
 from d2rl.sweep import checkpoints, store
 from d2rl.sweep.lock import SweepLock
-from d2rl.sweep.plan import Plan, make_plan, refusal
-from d2rl.sweep.probes import check_launch
+from d2rl.sweep.plan import Plan, default_tracking_uri, make_plan, refusal
+from d2rl.sweep.probes import check_launch, cluster_refusal
 from d2rl.sweep.ray_launch import launch
 from d2rl.sweep.view import print_plan, print_stale
 
@@ -42,6 +43,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--results-dir", default="results",
                    help="checkpoints (<dir>/checkpoints/<store key>/<trial hash>) and Ray files (<dir>/ray); "
                         "default results")
+    p.add_argument("--storage", default=None,
+                   help="Ray Tune storage for trial checkpoints, so that a trial retried on any node resumes: a "
+                        "storage URI (s3://<bucket>/<path>, gs://...) or a folder every node mounts (default: "
+                        "<results-dir>/checkpoints on the node that runs the trial)")
+    p.add_argument("--shared-storage", action="store_true",
+                   help="with --address: the --results-dir/--storage folder and a sqlite: store are on storage "
+                        "every node mounts at the same path (NFS, or a cluster of one machine)")
     p.add_argument("--experiments-dir", default=None,
                    help="folder of <artifact>.yaml declarations (default: $D2RL_EXPERIMENTS_DIR, else experiments/)")
     p.add_argument("--dry-run", action="store_true", help="print the grid and the cost; launch and write nothing")
@@ -53,6 +61,11 @@ def reproduce(args: argparse.Namespace, out=None, err=None) -> int:
 
     `out` and `err` default to sys.stdout and sys.stderr as they are at the call (not at import)."""
     out, err = out or sys.stdout, err or sys.stderr
+    results = Path(args.results_dir).resolve()
+    cluster = cluster_refusal(args, args.tracking_uri or default_tracking_uri(results), results)
+    if cluster:  # before the store is even asked: a cluster that cannot work is refused as given
+        print(f"d2rl-sweep reproduce: error: {cluster}", file=err)
+        return EXIT_USAGE
     try:
         plan = make_plan(args)
     except ConfigError as e:
@@ -106,9 +119,11 @@ def _sweep(plan: Plan, args: argparse.Namespace, root, lock: SweepLock, out, err
         print(f"{len(plan.left_running)} run(s) still RUNNING from an earlier sweep that died: each resumes from "
               "its trial's checkpoint, or is replaced by a new run where none was written", file=out)
     print_stale(plan, out=out)
-    checkpoints.describe(root, plan.tracking_uri, plan.experiment)
-    for note in checkpoints.set_aside_orphans(root, [u.cfg for u in plan.units], store.client(plan.tracking_uri)):
-        print(note, file=out)
+    if not getattr(args, "storage", None):  # on Tune's storage, each trial checks what it resumes from
+        checkpoints.describe(root, plan.tracking_uri, plan.experiment)
+        for note in checkpoints.set_aside_orphans(root, [u.cfg for u in plan.units],
+                                                  store.client(plan.tracking_uri)):
+            print(note, file=out)
     errors = launch(plan, args, root, out=out)
     hashes = plan.member_hashes
     try:
@@ -143,10 +158,6 @@ def _sweep(plan: Plan, args: argparse.Namespace, root, lock: SweepLock, out, err
 
 def _nothing_to_run(plan: Plan, out) -> int:
     print_plan(plan, out=out, detail=False)
-    for it in plan.items:
-        if it.unavailable:
-            print(f"unavailable, not run: {len(it.unavailable)} cell(s) of {it.artifact.name} (reasons in the plan "
-                  "above)", file=out)
     print("nothing to run: every run of the selection is FINISHED in MLflow", file=out)
     if plan.stale:  # their new runs finished in a sweep that died before it could tag them
         _supersede(plan, store.runs_by_hash(plan.tracking_uri, plan.experiment) or {}, out)

@@ -18,8 +18,10 @@ import sys
 import tempfile
 import time
 from contextlib import suppress
+from pathlib import Path
 
 from d2rl.config import ConfigError
+from d2rl.sweep.checkpoints import is_uri
 
 PROBE_TIMEOUT_S = 3.0
 """How long the pre-launch probes of --address and an http --tracking-uri wait for an answer."""
@@ -118,7 +120,8 @@ def _read_until_eof(fd: int, start_s: float, timeout: float) -> str | None:
 
 
 def check_launch(tracking_uri: str, results, args: argparse.Namespace) -> None:
-    """Probe Ray, the tracking store and the results folder (ConfigError: exit 2, nothing launched).
+    """Probe Ray, the tracking store, the results folder and a --storage folder (ConfigError: exit 2, nothing
+    launched).
 
     Only the probes write, and only a small temporary file (folders they create stay only if writable).
     """
@@ -127,3 +130,64 @@ def check_launch(tracking_uri: str, results, args: argparse.Namespace) -> None:
     check_ray_address(args.address)
     check_tracking_uri(tracking_uri)
     probe_writable(results, "--results-dir")
+    storage = getattr(args, "storage", None)
+    if storage and not is_uri(storage):
+        probe_writable(Path(storage.removeprefix("file://")), "--storage")
+
+
+# ---- what a cluster needs (read, never written: a refusal creates nothing) ----------------------------------
+STORAGE_SCHEMES = ("s3", "gs", "gcs", "hdfs", "viewfs", "abfs", "abfss")
+"""URI schemes of --storage that Ray Tune's storage (pyarrow's filesystems) reads and writes."""
+NETWORK_FS = ("nfs", "nfs4", "cifs", "smb3", "lustre", "gpfs", "beegfs", "glusterfs", "ceph", "fuse.sshfs",
+              "fuse.s3fs", "fuse.gcsfuse", "fuse.juicefs", "fuse.glusterfs", "fuse.ceph-fuse")
+"""Filesystem types (/proc/mounts) that other machines can mount too: such a folder counts as shared."""
+
+
+def fs_type(folder) -> str:
+    """The filesystem type of the mount that holds `folder` (its nearest existing parent), from /proc/mounts."""
+    path = Path(folder).resolve()
+    best, kind = "", "unknown"
+    try:
+        lines = Path("/proc/self/mounts").read_text().splitlines()
+    except OSError:
+        return kind
+    for line in lines:
+        fields = line.split()
+        if len(fields) < 3:
+            continue
+        mount = fields[1].replace("\\040", " ")
+        if (path == Path(mount) or Path(mount) in path.parents) and len(mount) > len(best):
+            best, kind = mount, fields[2]
+    return kind
+
+
+def cluster_refusal(args: argparse.Namespace, tracking_uri: str, results) -> str | None:
+    """Why this sweep cannot run on a Ray cluster of separate machines as given, else None.
+
+    With --address, each trial may run on any node: it must reach the tracking store, and a trial retried on
+    another node must find its checkpoint. A sqlite: store is a file on one machine, and so are checkpoints on a
+    local disk; --shared-storage says that the folders are on storage every node mounts at the same path.
+    """
+    storage = getattr(args, "storage", None)
+    if storage and is_uri(storage) and storage.split("://", 1)[0] not in STORAGE_SCHEMES:
+        return (f"unsupported --storage scheme in {storage!r}; valid forms: a folder every node mounts, or a URI "
+                f"with one of {', '.join(s + '://' for s in STORAGE_SCHEMES)}")
+    if not args.address or args.address == "local" or getattr(args, "shared_storage", False):
+        return None
+    needs = []
+    if not tracking_uri.startswith(("http://", "https://")):
+        needs.append(f"a tracking server every node reaches (--tracking-uri {tracking_uri!r} is a file on this "
+                     "machine): start `mlflow server --backend-store-uri sqlite:///<db> --artifacts-destination "
+                     "<folder> --host <ip> --port 5000` and pass --tracking-uri http://<ip>:5000")
+    if storage is None and fs_type(results) not in NETWORK_FS:
+        needs.append(f"checkpoints any node can read (without --storage they go to --results-dir {str(results)!r} "
+                     f"on the disk ({fs_type(results)}) of whichever node runs the trial): pass --storage with a "
+                     "storage URI (s3://<bucket>/<path>, gs://...) or a folder every node mounts")
+    elif storage and not is_uri(storage) and fs_type(storage) not in NETWORK_FS:
+        needs.append(f"--storage {storage!r} is on a local disk ({fs_type(storage)}), which other nodes cannot "
+                     "read: pass a storage URI (s3://<bucket>/<path>, gs://...) or a folder every node mounts")
+    if not needs:
+        return None
+    return ("--address runs trials on any node of a Ray cluster, which needs " + "; and ".join(needs)
+            + "; if these are on storage every node mounts at the same path (NFS, or a cluster of one machine), "
+            "pass --shared-storage")

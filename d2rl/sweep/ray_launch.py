@@ -1,8 +1,13 @@
 """The Ray launch: one Ray Tune trial per packed grid point, each calling `d2rl.train.train`.
 
-A trial whose worker dies (SIGKILL, OOM) is restarted up to TRIAL_RETRIES times and resumes from its checkpoint
-with the same MLflow runs. An exception in training ends only that trial: its runs are FAILED with a
-`failure_reason` tag and the rest of the sweep goes on.
+A trial whose worker dies (SIGKILL, OOM, its node lost) is restarted up to TRIAL_RETRIES times and resumes from
+its checkpoint with the same MLflow runs. An exception in training ends only that trial: its runs are FAILED with
+a `failure_reason` tag and the rest of the sweep goes on.
+
+Checkpoints (`checkpoints`): on one machine each trial writes `<results>/checkpoints/<store key>/<trial hash>`
+in place. With `--storage`, Tune's `storage_path` is `<storage>/<store key>`: a trial trains into a folder on its
+own node, reports every checkpoint to Tune, which copies it there, and a retried trial (on whichever node Tune
+picks) downloads `tune.get_checkpoint()` before it resumes.
 """
 
 from __future__ import annotations
@@ -15,7 +20,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from d2rl import identity
 from d2rl.config import RunConfig
+from d2rl.sweep import checkpoints
 from d2rl.sweep.checkpoints import trial_dir
 from d2rl.sweep.plan import Plan
 from d2rl.sweep.view import LiveView, fmt_seeds
@@ -55,17 +62,58 @@ def _make_callback(view: LiveView):
     return _Cb()
 
 
-def run_unit(config: dict, units: list[dict], tracking_uri: str, experiment: str, ckpt_root: str) -> dict:
-    """Body of one Tune trial (in a Ray worker): train one packed grid point."""
+def run_unit(config: dict, units: list[dict], tracking_uri: str, experiment: str, ckpt_root: str | None,
+             stored: str | None = None) -> dict:
+    """Body of one Tune trial (in a Ray worker): train one packed grid point, with its checkpoint in place under
+    `ckpt_root`, or (`stored`: Tune's storage root) in a folder of this node that Tune copies to the storage."""
+    u = units[int(config["unit"])]
+    cfg = RunConfig.from_dict(u["cfg"])
+    if stored is None:
+        return _train_unit(cfg, u["tags"], tracking_uri, experiment, trial_dir(Path(ckpt_root), cfg))
+    from ray import tune
+
+    h = identity.trial_hash(cfg)
+    with tempfile.TemporaryDirectory(prefix=f"d2rl-trial-{h}-") as local:  # on this node ($TMPDIR of its Ray)
+        start, where = tune.get_checkpoint(), "this sweep's last checkpoint (Tune restored the trial)"
+        if start is None:
+            start, where = checkpoints.newest_stored(stored, h), "the newest checkpoint an earlier sweep stored"
+        if start is not None:
+            start.to_directory(local)
+            why = checkpoints.check_runs(Path(local), _client(tracking_uri))
+            print(f"trial {h} on node {_node()}: {where} {start.path} (step {start.get_metadata().get('step')})"
+                  + (f" {why}: starting fresh" if why else ""), flush=True)
+            if why:
+                (Path(local) / checkpoints.CHECKPOINT_FILE).unlink(missing_ok=True)
+        else:
+            print(f"trial {h} on node {_node()}: no checkpoint stored, starting fresh", flush=True)
+
+        def report(path: Path, step: int) -> None:
+            tune.report({"env_step": step}, checkpoint=checkpoints.to_report(path.parent, step, h))
+
+        return _train_unit(cfg, u["tags"], tracking_uri, experiment, Path(local), report)
+
+
+def _client(tracking_uri: str):
+    from d2rl.sweep import store
+
+    return store.client(tracking_uri)
+
+
+def _node() -> str:
+    import ray
+
+    return ray.get_runtime_context().get_node_id()[:12]
+
+
+def _train_unit(cfg: RunConfig, tags: dict, tracking_uri: str, experiment: str, ckpt_dir: Path,
+                on_checkpoint=None) -> dict:
     from d2rl.tracking import MLflowSink
     from d2rl.train import train
 
-    u = units[int(config["unit"])]
-    cfg = RunConfig.from_dict(u["cfg"])
     try:
         sink = MLflowSink(tracking_uri, experiment)
-        out = train(cfg, sink, ckpt_dir=trial_dir(Path(ckpt_root), cfg), resume=True, progress=False,
-                    tags=u["tags"])
+        out = train(cfg, sink, ckpt_dir=ckpt_dir, resume=True, progress=False, tags=tags,
+                    on_checkpoint=on_checkpoint)
     except Exception as e:  # noqa: BLE001 - train marked the runs FAILED; returned so that Tune does not retry
         import traceback
 
@@ -83,11 +131,12 @@ def _worker_env(threads: int) -> dict[str, str]:
 
 
 def launch(plan: Plan, args: argparse.Namespace, ckpt_root: Path, out=sys.stdout) -> list[str]:
-    """Run the plan's units through Ray Tune (checkpoints under `ckpt_root`); returns descriptions of trials Tune
-    saw fail."""
+    """Run the plan's units through Ray Tune (checkpoints under `ckpt_root`, or on Tune's storage with
+    `--storage`); returns descriptions of trials Tune saw fail."""
     units = plan.units
-    if not args.address:  # a local Ray advertises and binds 127.0.0.1 only with this off (read at `import ray`)
-        os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+    loopback = _loopback(args.address)
+    if not args.address or loopback:  # Ray keeps 127.0.0.1 (does not swap in the host's address) only with this
+        os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"  # off (read at `import ray`)
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # with verbose=0: no tables of Ray's own
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ["RAY_CHDIR_TO_TRIAL_DIR"] = "0"
@@ -96,14 +145,22 @@ def launch(plan: Plan, args: argparse.Namespace, ckpt_root: Path, out=sys.stdout
     import ray
     from ray import tune
 
-    storage = plan.results / "ray"
-    storage.mkdir(parents=True, exist_ok=True)
-    ckpt_root.mkdir(parents=True, exist_ok=True)
+    stored = getattr(args, "storage", None)
+    if stored:
+        storage = stored = checkpoints.storage_root(stored, plan.tracking_uri, plan.experiment)
+    else:
+        storage = plan.results / "ray"
+        storage.mkdir(parents=True, exist_ok=True)
+        ckpt_root.mkdir(parents=True, exist_ok=True)
     started_here, temp = False, None
     if not ray.is_initialized():
         common = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING,
                       configure_logging=True, runtime_env={"env_vars": _worker_env(1)})
         if args.address:
+            if loopback:  # a cluster on this machine's loopback: connect to the address as given
+                from ray._private import ray_constants
+
+                ray_constants.ENABLE_RAY_CLUSTER = False
             ray.init(address=args.address, **common)
         else:
             # Ray's sockets live under it (a path of at most 107 bytes): a short root, $RAY_TMPDIR or /tmp
@@ -125,14 +182,17 @@ def launch(plan: Plan, args: argparse.Namespace, ckpt_root: Path, out=sys.stdout
     try:
         payload = [{"cfg": u.cfg.to_dict(), "tags": dict(u.tags)} for u in units]
         fn = tune.with_parameters(run_unit, units=payload, tracking_uri=plan.tracking_uri,
-                                  experiment=plan.experiment, ckpt_root=str(ckpt_root))
+                                  experiment=plan.experiment, ckpt_root=None if stored else str(ckpt_root),
+                                  stored=stored)
+        names = [identity.trial_hash(u.cfg) for u in units]  # a later sweep finds a trial's checkpoints by it
         fn = tune.with_resources(fn, {"cpu": 1})
         view = LiveView(units, min(args.max_concurrent, len(units)), out=out)
         label = "-".join(it.artifact.name for it in plan.items) if len(plan.items) <= 3 else "all"
         tuner = tune.Tuner(
             fn,
             param_space={"unit": tune.grid_search(list(range(len(units))))},
-            tune_config=tune.TuneConfig(max_concurrent_trials=args.max_concurrent, reuse_actors=True),
+            tune_config=tune.TuneConfig(max_concurrent_trials=args.max_concurrent, reuse_actors=True,
+                                        trial_dirname_creator=(lambda t: names[t.config["unit"]]) if stored else None),
             run_config=tune.RunConfig(
                 name=f"{label}-{plan.profile}-{time.strftime('%Y%m%d-%H%M%S')}",
                 storage_path=str(storage), verbose=0, callbacks=[_make_callback(view)],
@@ -160,6 +220,11 @@ def launch(plan: Plan, args: argparse.Namespace, ckpt_root: Path, out=sys.stdout
             else:
                 shutil.rmtree(temp, ignore_errors=True)
     return errors
+
+
+def _loopback(address: str | None) -> bool:
+    host = (address or "").split("://", 1)[-1].rpartition(":")[0].strip("[]")
+    return host in ("127.0.0.1", "localhost", "::1")
 
 
 def _summary(error: str, limit: int = 400) -> str:
