@@ -153,8 +153,10 @@ def build(cfg: RunConfig) -> Members:
     act_dim = train_envs[0].action_space.shape[0]
     with torch.random.fork_rng(devices=[]):
         agent = agents.make(cfg, obs_shape, act_dim)
+    own = getattr(agent, "replay", None)  # an agent that keeps its own experience (HIRO: both levels' replays)
     return Members(cfg=cfg, hp=hp, agent=agent,
-                   replay=make_replay(cfg, hp, obs_shape, act_dim, repeat, env=train_envs[0]),
+                   replay=own if own is not None else make_replay(cfg, hp, obs_shape, act_dim, repeat,
+                                                                  env=train_envs[0]),
                    train_envs=train_envs, eval_envs=eval_envs,
                    action_rngs=[np.random.default_rng([s, 0xAC7]) for s in seeds],
                    srank_rngs=[np.random.default_rng([s, 0x5A2]) for s in seeds], repeat=repeat,

@@ -52,6 +52,16 @@ def validate(cfg: RunConfig) -> RunConfig:
         raise ConfigError(f"algo {cfg.algo!r} uses hindsight replay and needs goals, which {cfg.env!r} has not; "
                           f"goal-conditioned families: {', '.join(envs.GOAL_FAMILIES)} (e.g. fetch:FetchReach-v4), "
                           f"or a goal-less algorithm: {', '.join(flat)}")
+    if getattr(agents.agent_class(cfg.algo), "hierarchical", False):  # HIRO reads the maze layout [x, y, .., t, goal]
+        if family not in envs.MAZE_FAMILIES:
+            raise ConfigError(f"algo {cfg.algo!r} needs a maze observation [x, y, state, t * 0.001, goal], which "
+                              f"{cfg.env!r} has not; maze families: {', '.join(envs.MAZE_FAMILIES)} "
+                              "(e.g. antmaze:AntMaze_UMaze-v5)")
+        for role in ("policy", "q"):
+            arch = getattr(cfg, f"{role}_arch")
+            if getattr(nets.ARCHS[arch], "normalises_obs", False):
+                raise ConfigError(f"{role} arch {arch!r} normalises the raw observation, which algo {cfg.algo!r} "
+                                  "does not feed its trunks (they read [state ‖ subgoal] and [observation])")
     for role in ("policy", "q"):  # SimBa's normaliser is fitted to the raw observation vector the trunk reads
         arch = getattr(cfg, f"{role}_arch")
         raw_states = cfg.obs == "states" and not agents.goal_conditioned(cfg.algo)

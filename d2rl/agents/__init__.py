@@ -17,6 +17,7 @@ _REGISTRY: dict[str, str] = {
     "curl": "d2rl.agents.curl:CURL",
     "ddpg_her": "d2rl.agents.ddpg_her:DDPGHER",
     "sac_her": "d2rl.agents.sac:SACHER",
+    "hiro": "d2rl.agents.hiro:HIRO",
 }
 ALGOS = tuple(_REGISTRY)
 """The algorithms that can run: a new one is its module and one row above."""

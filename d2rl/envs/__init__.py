@@ -4,7 +4,8 @@ A spec is `<family>:<id>`: `gym:HalfCheetah-v5` (any registered Gymnasium id) or
 `dmc:cheetah-run` (our own wrapper over `dm_control.suite`) or `rwrl:walker-walk-easy` (the Real-World RL
 suite's combined challenge easy, medium or hard over a dm_control task: d2rl.envs.rwrl) or `fetch:FetchReach-v4`
 (gymnasium-robotics, goal-conditioned: d2rl.envs.fetch) or `manip:reach_site_features` (dm_control's Jaco arm
-tasks: d2rl.envs.manip). Every env takes actions in
+tasks: d2rl.envs.manip) or `antmaze:AntMaze_UMaze-v5` / `pointmaze:PointMaze_UMaze-v3` (gymnasium-robotics mazes
+with HIRO's map and observation layout: d2rl.envs.antmaze). Every env takes actions in
 [-1, 1] (rescaled to its bounds), gives flat float32 state observations or uint8 pixel stacks
 `[3 * frame_stack, H, W]` (newest frame last), and seeds its first `reset()` from `seed`.
 
@@ -29,12 +30,14 @@ import gymnasium as gym
 
 from d2rl.config import OBS_KINDS, RENDER_QUALITIES, ConfigError
 
-FAMILIES = ("gym", "dmc", "rwrl", "fetch", "manip")
+FAMILIES = ("gym", "dmc", "rwrl", "fetch", "manip", "antmaze", "pointmaze")
 """Families that `make` builds (`rwrl:<domain>-<task>-<level>`: d2rl.envs.rwrl; `fetch:<task>-v4`: d2rl.envs.fetch;
-`manip:<task>`: dm_control's Jaco tasks, d2rl.envs.manip)."""
+`manip:<task>`: dm_control's Jaco tasks, d2rl.envs.manip; `antmaze:<maze>`, `pointmaze:<maze>`: d2rl.envs.antmaze)."""
 GOAL_FAMILIES = ("fetch",)
 """Families whose observations end with a desired goal and whose envs report the achieved goal (hindsight replay)."""
-PLANNED_FAMILIES = ("antmaze", "robosuite")
+MAZE_FAMILIES = ("antmaze", "pointmaze")
+"""Families with HIRO's observation layout `[x, y, state, t * 0.001, goal]` (the hierarchical agent needs it)."""
+PLANNED_FAMILIES = ("robosuite",)
 """Families the paper needs (Figure 5) that are declared but not built yet."""
 
 
@@ -198,6 +201,34 @@ def _manip_about(env_id: str) -> dict[str, Any]:
     return {"env_version": version, "env_backend": f"dm-control=={version}", "limit": max_episode_steps(env_id)}
 
 
+def _maze_check(family: str) -> Callable[[str, str], None]:
+    def check(env_id: str, obs: str) -> None:
+        from d2rl.envs.antmaze import parse_id
+
+        parse_id(family, env_id)
+        _states_only(f"{family}:{env_id}", obs)
+
+    return check
+
+
+def _maze_make(family: str) -> Callable[..., gym.Env]:
+    def build(env_id: str, seed: int, obs: str, repeat: int, **_: Any) -> gym.Env:
+        from d2rl.envs.antmaze import MazeEnv
+
+        return MazeEnv(family, env_id, seed, action_repeat=repeat)
+
+    return build
+
+
+def _maze_about(family: str) -> Callable[[str], dict[str, Any]]:
+    def about(env_id: str) -> dict[str, Any]:
+        from d2rl.envs import antmaze
+
+        return antmaze.describe(family, env_id)
+
+    return about
+
+
 @dataclass(frozen=True)
 class Family:
     """How one family is checked (registry lookup only), built and described (its version and time limit)."""
@@ -216,6 +247,7 @@ FAMILY_TABLE: dict[str, Family] = {
     "rwrl": Family(_rwrl_check, _rwrl_make, _rwrl_about),
     "fetch": Family(_fetch_check, _fetch_make, _fetch_about),
     "manip": Family(_manip_check, _manip_make, _manip_about),
+    **{f: Family(_maze_check(f), _maze_make(f), _maze_about(f)) for f in MAZE_FAMILIES},
 }
 """A new family: its module under d2rl/envs/, three small functions above and a row here."""
 assert set(FAMILY_TABLE) == set(FAMILIES), "FAMILIES and FAMILY_TABLE must name the same families"
@@ -311,6 +343,7 @@ def describe(
 __all__ = [
     "FAMILIES",
     "GOAL_FAMILIES",
+    "MAZE_FAMILIES",
     "PLANNED_FAMILIES",
     "FAMILY_TABLE",
     "RENDER_QUALITIES",
