@@ -33,10 +33,11 @@ profiles:
   quick:
     note: >-
       The README's first command: a pipeline check in ~15 minutes that still shows learning, not a
-      reproduction. HalfCheetah and Hopper only (Ant, Humanoid and Walker2d barely leave the random policy
-      at this budget), 2 seeds packed, 10,000 env steps after a 1,000-step random start, width 64,
-      10 evaluation points of 5 episodes.
-    envs: [gym:HalfCheetah-v5, gym:Hopper-v5]
+      reproduction. Hopper and Walker2d only: at width 64 SAC leaves their random policies behind within
+      10,000 steps (Hopper: 135 at 6,000 steps against a random 30 in the evidence sweep), while HalfCheetah
+      needs about 30,000 (the evidence profile) and Ant and Humanoid more. 2 seeds packed, 10,000 env steps
+      after a 1,000-step random start, width 64, 10 evaluation points of 5 episodes.
+    envs: [gym:Hopper-v5, gym:Walker2d-v5]
     steps: 10000
     seeds: [0, 1]
     width: 64

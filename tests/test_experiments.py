@@ -345,10 +345,10 @@ def test_figure5_runs_its_built_panels(tmp_path, monkeypatch, arts):
 
 # ---- a profile that runs some of the envs --------------------------------------------------------
 def test_profile_envs_restrict_the_grid(arts):
-    """Figure 3's quick profile runs HalfCheetah and Hopper only: its trials, and the artifact as that profile
+    """Figure 3's quick profile runs Hopper and Walker2d only: its trials, and the artifact as that profile
     sees it (what the sweep, the figures and the claims use), hold those envs and no other."""
     a = arts["figure3"]
-    keep = ["gym:HalfCheetah-v5", "gym:Hopper-v5"]
+    keep = ["gym:Hopper-v5", "gym:Walker2d-v5"]
     assert list(a.profile("quick").envs) == keep
     q = a.for_profile("quick")
     assert q.envs == keep and {t.env for t in q.trials("quick")} == set(keep)
