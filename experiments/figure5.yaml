@@ -12,8 +12,8 @@ envs:
   - fetch:FetchReach-v4
   - fetch:FetchSlide-v4
   - manip:reach_site_features          # substitute for the paper's Jaco Reach (clvrai furniture): same robot and task family
-  - antmaze:AntMaze_UMaze-v5           # substitute for the HIRO paper's maze
-  - robosuite:TwoArmLift               # nearest maintained stand-in for Baxter block join+lift; not installable here yet
+  - antmaze:AntMaze_UMaze-v5           # HIRO's U-maze map in gymnasium-robotics, at scale 4 (HIRO's: 8)
+  - robosuite:TwoArmLift               # nearest maintained stand-in for Baxter block join+lift; unavailable here (panel)
 variants:
   - {label: SAC,           algo: sac,      obs: states, policy_arch: mlp,  policy_depth: 2, q_arch: mlp,  q_depth: 2}
   - {label: SAC-D2RL,      algo: sac,      obs: states, policy_arch: d2rl, policy_depth: 4, q_arch: d2rl, q_depth: 4}
@@ -32,8 +32,10 @@ panels:
   - {title: "Fetch Slide SAC",  env: fetch:FetchSlide-v4,        variants: [SAC, SAC-D2RL]}
   - {title: "Fetch Slide HER",  env: fetch:FetchSlide-v4,        variants: [DDPG-HER, DDPG-HER-D2RL]}
   - {title: "Jaco Reach SAC (dm_control reach_site_features)", env: manip:reach_site_features, variants: [SAC, SAC-D2RL]}
-  - {title: "AntMaze HIRO (Gymnasium-Robotics U-maze)",        env: antmaze:AntMaze_UMaze-v5,  variants: [HIRO, HIRO-D2RL]}
-  - {title: "Baxter Block Join+Lift (robosuite TwoArmLift)",   env: robosuite:TwoArmLift,      variants: [SAC, SAC-D2RL]}
+  - {title: "AntMaze HIRO (gymnasium-robotics U-maze: HIRO's map at scale 4, not 8; success = final distance <= 2.5)",
+     env: antmaze:AntMaze_UMaze-v5, variants: [HIRO, HIRO-D2RL]}
+  - {title: "Baxter Block Join+Lift (robosuite TwoArmLift)",   env: robosuite:TwoArmLift,      variants: [SAC, SAC-D2RL],
+     unavailable: "robosuite is not installed, and robosuite 1.5.2 (the nearest Baxter two-arm lift) fails at start-up with our mujoco 3.11.0 ('MjData' object has no attribute 'qM'); it runs only patched, and patching a dependency at run time is not allowed"}
 hyperparameters:
   - algo: sac
     source: "paper, appendix table 'Hyperparameters used for SAC in all the experiments'"
@@ -48,10 +50,10 @@ hyperparameters:
              random_eps: 0.3, action_l2: 1.0, replay_k: 4, buffer_size: 1000000, updates_per_cycle: 40,
              episodes_per_cycle: 2}
   - algo: hiro
-    source: "Nachum et al. 2018 (HIRO, tensorflow/models research/efficient-hrl): TD3 at both levels, goal period c 10, off-policy correction with 10 candidate goals"
-    note: "names and values to be checked against the authors' code when hiro is built"
-    values: {meta_period: 10, relabel_candidates: 10, batch_size: 100, lr_policy: 1.0e-4, lr_q: 1.0e-3,
-             gamma: 0.99, tau: 0.005, buffer_size: 200000}
+    source: "Nachum et al. 2018 (HIRO, tensorflow/models research/efficient-hrl: base_uvf.gin, train_uvf.gin, hiro_orig.gin): TD3 at both levels, goal period c 10, 15-d subgoals (x, y range 10), off-policy correction with 10 candidate goals, meta reward 0.1 x env reward, exploration std 1.0 on subgoals and 1.0 on the ant's +-30 torques (1/30 of our [-1, 1] actions, the dataclass default)"
+    values: {meta_period: 10, relabel_candidates: 10, relabel_std: 0.5, subgoal_dims: 15, subgoal_xy_range: 10.0,
+             meta_reward_scale: 0.1, batch_size: 100, lr_policy: 1.0e-4, lr_q: 1.0e-3, gamma: 0.99, tau: 0.005,
+             policy_delay: 2, meta_exploration_noise: 1.0, buffer_size: 200000}
 profiles:
   paper:
     steps: 1000000                       # our choice where the paper gives no axis (robosuite)
@@ -86,3 +88,5 @@ notes:
   - "SAC on Fetch sees the goal concatenated to the observation (paper); HER uses the sparse reward and goal relabelling."
   - "DDPG-HER's baseline is HER's own 3 x 256 network (the original code), not MLP-2; D2RL-4 replaces it."
   - "Budgets marked 'our choice' are not given by the paper."
+  - "AntMaze is gymnasium-robotics' AntMaze_UMaze-v5 built with HIRO's U map, 500 steps per episode, no contact forces and HIRO's observation (x, y, the 27 ant values, t * 0.001, goal: the paper's 30 inputs plus the 2-d goal). Differences from HIRO's maze: scale 4 instead of 8 (HIRO's success radius 5 becomes 2.5; HIRO's subgoal x, y range of 10 is kept); an episode ends early within gymnasium-robotics' 0.45 of the goal; the goal is the far arm's cell with a quarter cell of noise (HIRO trains on goals uniform over the maze and evaluates at (0, 16)). The panel plots eval/return (HIRO's reward, -distance per step); the runs also log eval/success."
+  - "Baxter: declared unavailable (the panel's reason); reproduce prints it and the figure draws the panel empty with it."
