@@ -1,4 +1,6 @@
 # Figure 7 of the paper (appendix): DDPG+HER on Fetch PickAndPlace, Push, Slide; baseline vs D2RL.
+# Fetch Reach is ours (not in the paper's figure): the one Fetch task a reduced budget learns, so the
+# quick profile runs it alone and shows HER learning for real.
 name: figure7
 kind: figure
 title: "Fetch with DDPG+HER (appendix): baseline vs D2RL"
@@ -6,6 +8,7 @@ claims: [9]
 metric: eval/success   # the paper's Fetch panels plot success rate
 metrics: [eval/success, eval/return]
 envs:
+  - fetch:FetchReach-v4            # not in the paper's Figure 7: the quick profile's learning check
   - fetch:FetchPickAndPlace-v4
   - fetch:FetchPush-v4
   - fetch:FetchSlide-v4
@@ -24,18 +27,20 @@ hyperparameters:
 profiles:
   paper:
     steps: 1000000            # our choice (HER's 50 epochs on one worker would be 250k; Push/PickAndPlace need more)
+    env_steps: {fetch:FetchReach-v4: 50000}   # our choice: HER solves Reach in ~2,000 steps with one worker
     seeds: [0, 1, 2, 3, 4]
     width: 256                # HER's own
     eval_every: 5000
     eval_episodes: 10
     start_steps: null
   quick:
-    note: "pipeline check: 12 members x 15k steps, 40 updates per 100 steps (~72k member-updates); Push, PickAndPlace and Slide need about 1M+ steps with one worker (wave2-agents-envs.md), so these curves stay near 0 success"
-    steps: 15000
-    seeds: [0, 1]
+    note: "Fetch Reach only, learnt for real: 6 members x 4k steps, 40 updates per 100 steps (~10k member-updates). Push, PickAndPlace and Slide need about 1M+ steps with one worker (wave2-agents-envs.md): at a quick budget their success stays near 0, so they are left to the paper profile (the smoke profile still runs them)"
+    envs: [fetch:FetchReach-v4]
+    steps: 4000
+    seeds: [0, 1, 2]
     width: 64
-    eval_every: 1500
-    eval_episodes: 5
+    eval_every: 500
+    eval_episodes: 10
     start_steps: null          # the algorithm's value (0: random_eps explores from the start, as baselines)
   smoke:
     note: "plumbing check only"
@@ -48,4 +53,5 @@ profiles:
 notes:
   - "Success (is_success at the last step of an evaluation episode, eval/success) is what the figure plots; eval/return is logged beside it."
   - "The update schedule is HER's in environment steps: 40 updates after every 2 episodes (100 steps), then one Polyak step of the targets (polyak 0.95 = tau 0.05)."
+  - "Fetch Reach is not in the paper's Figure 7 (PickAndPlace, Push, Slide): we add it as the cheap check that DDPG+HER and its D2RL variant learn (public runs reach 100% success in ~2,000 steps with one worker); it is the only env of the quick profile."
   - "Fetch Slide HER runs are shared with Figure 5's panel (same config, same config_hash) when the profiles agree (paper: 1M both)."

@@ -20,7 +20,7 @@ PAPER_GRID = {
     "figure5": (12, 60),    # 6 panels x 2 variants
     "figure6a": (4, 20),
     "figure6b": (4, 20),
-    "figure7": (6, 30),     # 2 x 3 Fetch tasks
+    "figure7": (8, 40),     # 2 x 3 Fetch tasks, and Fetch Reach (ours: the quick profile's learning check)
     "table1": (36, 180),    # 6 DMC tasks x 6 variants
     "table2": (8, 40),      # 2 x 4 RWRL challenges
     "table3": (8, 40),      # Figure 4's runs
