@@ -7,6 +7,7 @@ of all variants alternate round by round (the machine is shared: compare ratios 
 
     python bench/bench_modern.py                      # HalfCheetah-v5 shapes, d2rl-4 at width 256, batch 256
     python bench/bench_modern.py --ref-width 64 --rounds 40
+    python bench/bench_modern.py --equal-width 64     # the artifact's variants at one width (evidence profile)
 """
 
 from __future__ import annotations
@@ -24,6 +25,9 @@ from d2rl.config import RunConfig
 
 OBS, ACT = 17, 6  # HalfCheetah-v5
 ARCHS = (("mlp", 2), ("d2rl", 4), ("resnet", 4), ("simba", 1), ("bronet", 1), ("bronet", 2))
+ARTIFACT = (("mlp-2", "mlp", 2, 2), ("d2rl-4", "d2rl", 4, 4), ("resnet-4", "resnet", 4, 4), ("simba-1", "simba", 1, 1),
+            ("bronet-1/2", "bronet", 1, 2))
+"""experiments/modern.yaml's variants: (name, arch, policy depth, Q depth)."""
 
 
 def matched_width(arch: str, depth: int, target: int) -> int:
@@ -35,11 +39,11 @@ def matched_width(arch: str, depth: int, target: int) -> int:
             best = (w, n)
         if n > target:
             return best[0]
-        w += 1 if w < 32 else 4
+        w += 1
 
 
-def agent_for(arch: str, depth: int, width: int, members: int):
-    cfg = RunConfig(algo="sac", policy_arch=arch, policy_depth=depth, q_arch=arch, q_depth=depth,
+def agent_for(arch: str, depth: int, width: int, members: int, q_depth: int | None = None):
+    cfg = RunConfig(algo="sac", policy_arch=arch, policy_depth=depth, q_arch=arch, q_depth=q_depth or depth,
                     policy_width=width, q_width=width, seeds=tuple(range(members)))
     return make(cfg, (OBS,), ACT)
 
@@ -64,17 +68,24 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--rounds", type=int, default=30, help="timed updates per variant (interleaved)")
     p.add_argument("--members", type=int, nargs="+", default=[1, 5])
+    p.add_argument("--threads", type=int, default=1, help="intra-op threads (sweep trials use 1)")
+    p.add_argument("--equal-width", type=int, default=None,
+                   help="instead: the artifact's variants (policy/Q depths as declared) all at this width")
     a = p.parse_args()
+    torch.set_num_threads(a.threads)
     target = nets.sac_params("d2rl", 4, a.ref_width, OBS, ACT)["total"]
-    variants = [(f"{arch}-{depth}", arch, depth, matched_width(arch, depth, target)) for arch, depth in ARCHS]
-    variants.append(("simba-1-noLN", "simba", 1, variants[3][3]))
+    if a.equal_width:
+        variants = [(name, arch, pd, qd, a.equal_width) for name, arch, pd, qd in ARTIFACT]
+    else:
+        variants = [(f"{arch}-{d}", arch, d, d, matched_width(arch, d, target)) for arch, d in ARCHS]
+        variants.append(("simba-1-noLN", "simba", 1, 1, variants[3][4]))
     torch.manual_seed(0)
     load0 = os.getloadavg()[0]
     results: dict[tuple[str, int], list[float]] = {}
     for K in a.members:
         agents, batches = {}, {}
-        for name, arch, depth, width in variants:
-            agents[name] = agent_for(arch, depth, width, K)
+        for name, arch, depth, q_depth, width in variants:
+            agents[name] = agent_for(arch, depth, width, K, q_depth)
             if name.endswith("noLN"):
                 without_layernorm(agents[name])
             batches[name] = batch(K, a.batch)
@@ -88,13 +99,16 @@ def main() -> None:
     print(f"SAC update, HalfCheetah-v5 shapes (obs {OBS}, act {ACT}), batch {a.batch}, fp32, "
           f"{torch.get_num_threads()} threads, torch {torch.__version__}, {a.rounds} interleaved rounds, "
           f"load {load0:.2f} -> {os.getloadavg()[0]:.2f}")
-    print(f"widths matched to d2rl-4 at width {a.ref_width}: {target} SAC trunk parameters per seed")
+    print(f"every variant at width {a.equal_width}" if a.equal_width else
+          f"widths matched to d2rl-4 at width {a.ref_width}: {target} SAC trunk parameters per seed")
     head = f"{'arch':<14}{'width':>6}{'params/seed':>13}"
     for K in a.members:
         head += f"{f'ms x{K}':>10}{f'/ d2rl x{K}':>12}"
     print(head)
-    for name, arch, depth, width in variants:
-        row = f"{name:<14}{width:>6}{nets.sac_params(arch, depth, width, OBS, ACT)['total']:>13}"
+    for name, arch, depth, q_depth, width in variants:
+        n = (nets.sac_params(arch, depth, width, OBS, ACT)["policy"]
+             + nets.sac_params(arch, q_depth, width, OBS, ACT)["q"])
+        row = f"{name:<14}{width:>6}{n:>13}"
         for K in a.members:
             ms = 1e3 * statistics.median(results[(name, K)])
             ref = 1e3 * statistics.median(results[("d2rl-4", K)])
