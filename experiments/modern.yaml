@@ -44,13 +44,13 @@ profiles:
     eval_episodes: 10
     start_steps: null
   evidence:
-    note: "one task, 5 packed seeds, width 64, 20k steps: about an hour at --max-concurrent 1 on 2 free cores"
-    steps: 20000
+    note: "one task, 5 packed seeds, width 64, 16k steps: ~1 h by the cost model at --max-concurrent 1 (it prices simba/bronet as plain MLPs; bench/README.md has their measured cost)"
+    steps: 16000
     seeds: [0, 1, 2, 3, 4]
     width: 64
-    eval_every: 2000
+    eval_every: 1600
     eval_episodes: 10
-    start_steps: 5000
+    start_steps: 4000
   quick:
     steps: 4000
     seeds: [0, 1]
@@ -70,4 +70,4 @@ notes:
   - "Depths: SimBa 1 block for policy and Q (the published critic has 2, but 1 keeps it nearest the others' size); BroNet 1-block policy and 2-block Q, as published."
   - "Not matched by the schema: a profile has one width for every variant (policy_width/q_width per profile, not per variant), so SimBa (1.9-2.4x D2RL-4's parameters) and MLP-2 (0.3x) are not at matched counts; a per-variant width (or width scale) in d2rl/experiments would allow it."
   - "Published settings NOT applied (hyperparameters are per algorithm in this schema, and every variant is SAC): SimBa SAC: AdamW weight decay 1e-2, lr 1e-4, initial alpha 0.01, target entropy -|A|/2, actor 1 block of 128, critic 2 blocks of 512. BroNet (BRO): AdamW, lr 3e-4, critic width 512 / 2 blocks, actor 256 / 1 block, replay ratio 10 (2 in the fast variant), plus BRO's optimism and quantile critic. Our SAC has no AdamW option: adding one would change the identity of every logged SAC run."
-  - "Evidence budget: one task (HalfCheetah-v5, where our SAC at width 256 reaches 3646 +- 109 at 50k steps, results/evidence/fidelity-sb3), width 64, 20k steps, 10 evaluation points of 10 episodes; a statement about this budget only."
+  - "Evidence budget: one task (HalfCheetah-v5, where our SAC at width 256 reaches 3646 +- 109 at 50k steps, results/evidence/fidelity-sb3), width 64, 16k steps (4k uniform-random), 10 evaluation points of 10 episodes; a statement about this budget only, early in learning."
