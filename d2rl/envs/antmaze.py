@@ -3,7 +3,8 @@
 `antmaze:AntMaze_UMaze-v5` is Figure 5's "AntMaze": the U-maze of HIRO's code (tensorflow/models
 research/efficient-hrl, maze_env.py) with its map (start in one arm, goal at the end of the other), 500 steps per
 episode and no contact forces in the observation. `pointmaze:PointMaze_UMaze-v3` is the same map with a point mass:
-a goal-reaching task small enough for HIRO to learn in minutes (its learning check).
+a goal-reaching task for HIRO's cheap learning check, as is `pointmaze:PointMaze_Open-v3` (an open room, start and
+goal in opposite corners).
 
 The differences from HIRO's maze are stated (describe(), Figure 5's caption): the maze scale is 4 (HIRO's 8; the
 point maze's 1), so HIRO's success radius of 5 becomes 5 * scale / 8; the episode ends early when the agent comes
@@ -30,6 +31,9 @@ from d2rl.config import ConfigError
 
 HIRO_U_MAP = [[1, 1, 1, 1, 1], [1, "r", 0, 0, 1], [1, 1, 1, 0, 1], [1, "g", 0, 0, 1], [1, 1, 1, 1, 1]]
 """HIRO's U-maze (efficient-hrl maze_env_utils: U_MAZE): reset cell r, goal cell g at the end of the other arm."""
+OPEN_MAP = ((1, 1, 1, 1, 1, 1, 1), (1, "r", 0, 0, 0, 0, 1), (1, 0, 0, 0, 0, 0, 1), (1, 0, 0, 0, 0, "g", 1),
+            (1, 1, 1, 1, 1, 1, 1))
+"""gymnasium-robotics' open 5 x 7 room with the start and the goal in opposite corners (4.5 apart at scale 1)."""
 TIME_SCALE = 0.001
 """The time entry is t * TIME_SCALE (efficient-hrl maze_env._get_obs)."""
 HIRO_SCALE, HIRO_SUCCESS = 8.0, 5.0
@@ -44,6 +48,8 @@ class Maze:
     robot: str
     """`ant` (the observation lacks x, y: they come from the achieved goal) or `point` (x, y first already)."""
     max_episode_steps: int
+    maze_map: tuple = ()
+    """The map it is built with (HIRO's U unless given)."""
 
     @property
     def version(self) -> str:
@@ -52,9 +58,10 @@ class Maze:
 
 TASKS: dict[str, dict[str, Maze]] = {
     "antmaze": {"AntMaze_UMaze-v5": Maze("AntMaze_UMaze-v5", "ant", 500)},  # HIRO: 500 steps
-    "pointmaze": {"PointMaze_UMaze-v3": Maze("PointMaze_UMaze-v3", "point", 300)},  # gymnasium-robotics' 300
+    "pointmaze": {"PointMaze_UMaze-v3": Maze("PointMaze_UMaze-v3", "point", 300),  # gymnasium-robotics' 300
+                  "PointMaze_Open-v3": Maze("PointMaze_Open-v3", "point", 300, OPEN_MAP)},
 }
-"""Mazes per family; each is built with HIRO's map."""
+"""Mazes per family: HIRO's U, and an open room (a goal-reaching task without walls in the way)."""
 
 
 def parse_id(family: str, env_id: str) -> Maze:
@@ -79,8 +86,8 @@ def package_version() -> str:
 
 def _gym_make(maze: Maze) -> gym.Env:
     _register()
-    kwargs: dict[str, Any] = {"maze_map": HIRO_U_MAP, "continuing_task": False, "reward_type": "dense",
-                              "max_episode_steps": maze.max_episode_steps}
+    kwargs: dict[str, Any] = {"maze_map": [list(r) for r in maze.maze_map] or HIRO_U_MAP, "continuing_task": False,
+                              "reward_type": "dense", "max_episode_steps": maze.max_episode_steps}
     if maze.robot == "ant":
         kwargs["include_cfrc_ext_in_observation"] = False
     return gym.make(maze.gym_id, disable_env_checker=True, **kwargs)
@@ -100,7 +107,8 @@ def describe(family: str, env_id: str) -> dict[str, Any]:
     maze = parse_id(family, env_id)
     scale = maze_scale(maze)
     return {"env_version": maze.version, "env_backend": f"gymnasium-robotics=={package_version()}",
-            "limit": maze.max_episode_steps, "env_gym_id": maze.gym_id, "env_maze": "HIRO U-maze",
+            "limit": maze.max_episode_steps, "env_gym_id": maze.gym_id,
+            "env_maze": "open room, opposite corners" if maze.maze_map else "HIRO U-maze",
             "env_maze_scale": scale, "env_success_radius": HIRO_SUCCESS * scale / HIRO_SCALE,
             "env_reward": "-distance to goal (HIRO)", "env_obs_layout": "[x, y, state, t*0.001, goal]"}
 
