@@ -307,3 +307,20 @@ def test_claim10_names_the_winner_only_when_it_beats_every_other():
     assert len(clear.tests) == 2 and all("highest IQM SimBa" in t.text for t in clear.tests)
     tie = _race({"MLP": 10.0, "D2RL": 90.0, "SimBa": 90.0})  # two at the top: no winner at this budget
     assert tie.verdict == INCONCLUSIVE
+
+
+def test_policy_and_q_take_their_own_architectures():
+    """policy_arch and q_arch are independent: a SimBa policy over an MLP twin Q has one normaliser (the
+    policy's), a BroNet Q under an MLP policy none; both train one step."""
+    cfg = TINY.replace(q_arch="mlp", q_depth=2)
+    m = build(cfg)
+    assert [type(n) for n in nets.obs_norms(m.agent.modules().values())] == [RunningObsNorm]
+    assert isinstance(m.agent.actor.net, nets.SimBa) and isinstance(m.agent.q.net, nets.MLP)
+    m2 = build(TINY.replace(policy_arch="mlp", policy_depth=2, q_arch="bronet", q_depth=2))
+    assert nets.obs_norms(m2.agent.modules().values()) == [] and isinstance(m2.agent.q.net, nets.BroNet)
+    assert len(m2.agent.q.net.blocks) == 2
+    batch = {"obs": torch.randn(2, 32, 3), "act": torch.rand(2, 32, 1) * 2 - 1, "rew": torch.randn(2, 32),
+             "next_obs": torch.randn(2, 32, 3), "done": torch.zeros(2, 32)}
+    for agent in (m.agent, m2.agent):
+        out = agent.update(batch)
+        assert all(torch.isfinite(v).all() for v in out.values())
