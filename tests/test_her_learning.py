@@ -13,27 +13,31 @@ from d2rl.tracking import MemorySink
 from d2rl.train import train
 
 
-def _success(algo: str, steps: int, **hp) -> list[float]:
+def _success(algo: str, steps: int, capsys, **hp) -> list[float]:
+    """Evaluation success every 500 steps (10 episodes each) of one seed; printed as it is seen, since the closing
+    note reports these curves (pytest shows the line without -s)."""
     cfg = RunConfig(algo=algo, env="fetch:FetchReach-v4", seeds=(0,), steps=steps, eval_every=500,
                     eval_episodes=10, policy_arch="d2rl", q_arch="d2rl", policy_depth=4, q_depth=4,
                     policy_width=256, q_width=256).replace(hp=hp)
     sink = MemorySink()
     out = train(cfg, sink, progress=False)
     assert out[0]["status"] == "FINISHED"
-    return [v for _, v in sink.curve(0, "eval/success")]
+    points = sink.curve(0, "eval/success")
+    with capsys.disabled():
+        print(f"\n{algo} D2RL-4 x 256, FetchReach-v4, seed 0, eval/success (10 episodes) at step: "
+              + ", ".join(f"{s}: {v:.1f}" for s, v in points))
+    return [v for _, v in points]
 
 
 @pytest.mark.slow
-def test_ddpg_her_d2rl_learns_fetch_reach():
-    curve = _success("ddpg_her", 4000)
-    print("DDPG+HER D2RL-4 FetchReach success every 500 steps:", curve)
+def test_ddpg_her_d2rl_learns_fetch_reach(capsys):
+    curve = _success("ddpg_her", 4000, capsys)
     assert curve[0] <= 0.2  # it starts near random
     assert max(curve) >= 0.9 and sum(curve[-2:]) / 2 >= 0.9, curve
 
 
 @pytest.mark.slow
-def test_sac_her_d2rl_learns_fetch_reach():
-    curve = _success("sac_her", 4000, start_steps=500)
-    print("SAC+HER D2RL-4 FetchReach success every 500 steps:", curve)
+def test_sac_her_d2rl_learns_fetch_reach(capsys):
+    curve = _success("sac_her", 4000, capsys, start_steps=500)
     assert curve[0] <= 0.2
     assert max(curve) >= 0.9 and sum(curve[-2:]) / 2 >= 0.9, curve
