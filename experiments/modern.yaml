@@ -67,6 +67,7 @@ profiles:
     start_steps: 200
 notes:
   - "Architectures (d2rl/nets.py): SimBa = running observation normalisation, Dense, residual blocks x + Dense_W(ReLU(Dense_4W(LN(x)))), final LN, linear head (scale_rl); BroNet = ReLU(LN(Dense(x))), blocks x + LN(Dense(ReLU(LN(Dense(x))))), linear head (jaxrl BRO). Each keeps its paper's initialisation; MLP-2, D2RL-4 and ResNet-4 use SAC's init (Xavier, the D2RL authors')."
+  - "Agent-level differences kept from our SAC for every variant: one policy head gives mean and log-std, the log-std clamped to [-5, 2] (SimBa and BRO: separate heads, tanh-rescaled to [-10, 2])."
   - "Depths: SimBa 1 block for policy and Q (the published critic has 2, but 1 keeps it nearest the others' size); BroNet 1-block policy and 2-block Q, as published."
   - "Not matched by the schema: a profile has one width for every variant (policy_width/q_width per profile, not per variant), so SimBa (1.9-2.4x D2RL-4's parameters) and MLP-2 (0.3x) are not at matched counts; a per-variant width (or width scale) in d2rl/experiments would allow it."
   - "Published settings NOT applied (hyperparameters are per algorithm in this schema, and every variant is SAC): SimBa SAC: AdamW weight decay 1e-2, lr 1e-4, initial alpha 0.01, target entropy -|A|/2, actor 1 block of 128, critic 2 blocks of 512. BroNet (BRO): AdamW, lr 3e-4, critic width 512 / 2 blocks, actor 256 / 1 block, replay ratio 10 (2 in the fast variant), plus BRO's optimism and quantile critic. Our SAC has no AdamW option: adding one would change the identity of every logged SAC run."
