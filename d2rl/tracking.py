@@ -238,6 +238,11 @@ class MLflowSink:
         self.client.set_terminated(rid, status=status)
 
 
+EXPERIMENT_TAGS = {"mlflow.experimentKind": "custom_model_development"}
+"""Tags of an experiment d2rl creates: MLflow's UI (3.x) shows a model-training experiment as runs and metric
+charts rather than as GenAI traces."""
+
+
 def ensure_experiment(client, uri: str, name: str) -> str:
     """Get or create the experiment; for a local SQLite store, artifacts go next to the database."""
     exp = client.get_experiment_by_name(name)
@@ -247,7 +252,7 @@ def ensure_experiment(client, uri: str, name: str) -> str:
     if uri.startswith("sqlite:///"):
         location = (Path(uri[len("sqlite:///"):]).parent / "mlartifacts").resolve().as_uri()
     try:
-        return client.create_experiment(name, artifact_location=location)
+        return client.create_experiment(name, artifact_location=location, tags=EXPERIMENT_TAGS)
     except Exception:  # created concurrently by another process
         exp = client.get_experiment_by_name(name)
         if exp is None:

@@ -143,6 +143,36 @@ def test_fs_type_reads_the_mount_of_the_nearest_existing_folder(tmp_path):
         assert probes.fs_type("/proc/self") == "proc"
 
 
+def test_newest_stored_checkpoint_of_a_trial_across_sweeps(tmp_path):
+    """A later sweep resumes from the checkpoint with the most steps that any earlier sweep stored for its trial
+    hash (read through Ray's Checkpoint class); other trials' checkpoints and unreadable metadata are passed over."""
+    root = tmp_path / "storage" / "key"
+
+    def put(sweep: str, h: str, n: int, meta: str) -> Path:
+        d = root / sweep / h / f"checkpoint_{n:06d}"
+        d.mkdir(parents=True)
+        (d / ".metadata.json").write_text(meta)
+        return d
+
+    put("fig-20260101-000000", "aaaa", 0, json.dumps({"step": 250, "trial_hash": "aaaa"}))
+    best = put("fig-20260102-000000", "aaaa", 3, json.dumps({"step": 1000, "trial_hash": "aaaa"}))
+    put("fig-20260103-000000", "aaaa", 0, json.dumps({"step": 500, "trial_hash": "aaaa"}))
+    put("fig-20260103-000000", "aaaa", 1, "{not json")
+    put("fig-20260104-000000", "bbbb", 0, json.dumps({"step": 5000, "trial_hash": "bbbb"}))
+    found = checkpoints.newest_stored(str(root), "aaaa")
+    assert found is not None and Path(found.path) == best and found.get_metadata()["step"] == 1000
+    assert checkpoints.newest_stored(str(root), "cccc") is None
+    assert checkpoints.newest_stored(str(tmp_path / "nothing"), "aaaa") is None
+
+
+def test_storage_root_keys_the_store():
+    a = checkpoints.storage_root("s3://bucket/d2rl/", "http://h:5000", "d2rl")
+    assert a == f"s3://bucket/d2rl/{checkpoints.store_key('http://h:5000', 'd2rl')}"
+    assert checkpoints.storage_root("rel/dir", "http://h:5000", "d2rl").startswith(str(Path("rel/dir").resolve()))
+    assert checkpoints.storage_root("s3://b", "http://h:5000", "other") != checkpoints.storage_root(
+        "s3://b", "http://h:5000", "d2rl")
+
+
 # ---- the cluster ------------------------------------------------------------------------------------------------
 class Log:
     """Timestamped lines, printed and kept for the file."""
@@ -395,3 +425,12 @@ def _run(tmp_path: Path, scope: Scope, cl: Cluster, log: Log, MlflowClient) -> N
     assert sockets and all(is_loopback(a) for _, a in sockets), sockets
     assert not list(cl.folder("worker").rglob("checkpoint.pt")), "a checkpoint was left on the worker's disk"
     assert not (cl.folder("head") / "results" / "checkpoints").exists()
+
+
+def test_experiments_d2rl_creates_are_model_training_experiments(tmp_path):
+    """MLflow's UI shows an experiment tagged this way as runs and metric charts (README, docs/mlflow-ui.png)."""
+    from d2rl.tracking import MLflowSink
+
+    sink = MLflowSink(f"sqlite:///{tmp_path / 'mlflow.db'}", "d2rl")
+    exp = sink.client.get_experiment(sink.experiment_id())
+    assert exp.tags.get("mlflow.experimentKind") == "custom_model_development", exp.tags

@@ -284,9 +284,9 @@ BAD_CLI = [  # (argv after `reproduce`, what the message must contain)
     (["--figure", "2", "--tracking-uri", "ftp://x"], ["unsupported --tracking-uri 'ftp://x'", "valid forms"]),
     (["--figure", "2", "--tracking-uri", f"http://127.0.0.1:{PORT_HTTP}"],
      [f"tracking URI 'http://127.0.0.1:{PORT_HTTP}' is unreachable", "sqlite:///path/mlflow.db or http://host:port"]),
-    (["--figure", "2", "--address", f"127.0.0.1:{PORT_RAY}"],
+    (["--figure", "2", "--address", f"127.0.0.1:{PORT_RAY}", "--shared-storage"],  # past the cluster refusal
      [f"cannot reach Ray at --address '127.0.0.1:{PORT_RAY}'", "valid forms: <host>:<port>"]),
-    (["--figure", "2", "--address", "nowhere"], ["malformed --address 'nowhere'", "valid forms"]),
+    (["--figure", "2", "--address", "nowhere", "--shared-storage"], ["malformed --address 'nowhere'", "valid forms"]),
     (["--figure", "2", "--experiments-dir", "/nonexistent/d2rl"], ["'/nonexistent/d2rl' is not a folder"]),
 ]
 BAD_FILE = [  # (id, change to a valid tiny file, what the message must contain)
@@ -360,7 +360,7 @@ def test_ray_address_that_answers_but_is_not_ray_exits_2(tmp_path, monkeypatch, 
 
     monkeypatch.chdir(tmp_path)
     before = set(tmp_path.rglob("*"))
-    base = ["--figure", "2", "--results-dir", str(tmp_path / "results")]
+    base = ["--figure", "2", "--results-dir", str(tmp_path / "results"), "--shared-storage"]
     with socket.socket() as silent:
         silent.bind(("127.0.0.1", 0))
         silent.listen()
