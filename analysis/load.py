@@ -15,6 +15,7 @@ import pandas as pd
 METRICS: tuple[str, ...] = (
     "eval/return",
     "eval/return_std",
+    "eval/success",  # goal-conditioned tasks (Fetch): what Figure 7 plots
     "train/episode_return",
     "loss/q",
     "loss/policy",
