@@ -196,6 +196,24 @@ def test_claims_name_the_unavailable_grid_points(tmp_path):
     assert "declared runs missing (3 × unavailable: declared unavailable: robosuite fails" in text
 
 
+def test_success_rate_is_read_from_the_store(tmp_path):
+    """Figure 7 plots `eval/success`: the loader keeps it beside the return."""
+    from mlflow import MlflowClient
+    from mlflow.entities import Metric
+
+    from analysis import load
+
+    uri = f"sqlite:///{tmp_path / 'store.db'}"
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.create_experiment("d2rl", artifact_location=(tmp_path / "artifacts").as_uri())
+    run = client.create_run(exp, tags={"profile": "quick", "seed": "0", "config_hash": "h"})
+    client.log_batch(run.info.run_id, metrics=[Metric("eval/success", 0.7, 1000, 500),
+                                               Metric("eval/return", -20.0, 1000, 500)])
+    client.set_terminated(run.info.run_id, "FINISHED")
+    df = load.load_runs(uri, "d2rl", "quick")
+    assert df.loc[df["metric"] == "eval/success", "value"].tolist() == [0.7]
+
+
 def test_empty_table_cells_say_why():
     art = FakeArtifact("table9", "table")
     df = long_table(drop=(("SAC-D2RL", ENVS[1]),))
