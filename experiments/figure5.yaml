@@ -68,7 +68,7 @@ profiles:
     eval_episodes: 10
     start_steps: null
   quick:
-    note: "24 members x ~8k updates ~ 190k member-updates"
+    note: "pipeline check: 20 members (Baxter unavailable) x ~8k updates; SAC without HER does not learn Fetch Reach at this budget (0 success through 6,000 steps at width 64, 2 seeds, measured 2026-12-15): the Fetch learning check is Figure 7's quick profile (DDPG+HER on Fetch Reach, results/quick/fetchreach)"
     steps: 8000
     env_steps: {fetch:FetchReach-v4: 4000}
     seeds: [0, 1]
