@@ -1,9 +1,10 @@
 """HIRO's cheap learning check: HIRO against flat TD3 (same budget, nets, seeds, evaluation) and a random policy.
 
-On `pointmaze:PointMaze_UMaze-v3` (HIRO's U map with a point mass: d2rl.envs.antmaze), both agents train through
-`d2rl.train` unchanged, K seeds packed, and are evaluated every ``--eval-every`` environment steps on the same
-seeded evaluation episodes; then a uniform-random policy is evaluated on those episodes, seeded and consumed as the
-loop consumes them. The figures are success rate (final distance to the goal within the radius) and return
+On `pointmaze:PointMaze_Open-v3` (a point mass in an open room, start and goal in opposite corners, with HIRO's
+observation and reward: d2rl.envs.antmaze; `--env pointmaze:PointMaze_UMaze-v3` for HIRO's U map), both agents
+train through `d2rl.train` unchanged, K seeds packed, evaluated every ``--eval-every`` environment steps on the
+same seeded evaluation episodes; then a uniform-random policy is evaluated on those episodes, seeded and consumed
+as the loop consumes them. The figures are success rate (final distance to the goal within the radius) and return
 (−distance per step). Everything written to ``--out`` (curve.csv, README.md) comes from this process.
 
     D2RL_THREADS=1 nohup .venv/bin/python bench/hiro_learning.py > /tmp/hiro_learning.log 2>&1 &
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from d2rl import envs
 from d2rl.config import RunConfig
 from d2rl.tracking import MemorySink, versions
 from d2rl.train import build, evaluate, train
@@ -76,7 +78,7 @@ def random_curve(cfg: RunConfig, n_evals: int) -> list[tuple[np.ndarray, np.ndar
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env", default="pointmaze:PointMaze_UMaze-v3")
+    p.add_argument("--env", default="pointmaze:PointMaze_Open-v3")
     p.add_argument("--steps", type=int, default=30_000)
     p.add_argument("--start", type=int, default=1000)
     p.add_argument("--repeat", type=int, default=2, help="action repeat (budgets count environment steps)")
@@ -105,12 +107,13 @@ def main() -> None:
         w.writerow(["algo", "seed", "step", "eval/return", "eval/success"])
         w.writerows(rows)
     table = {}
-    for algo, seed, s, ret, suc in rows:
+    for algo, _seed, s, ret, suc in rows:
         table.setdefault((algo, s), []).append((ret, suc))
     lines = [f"| {s} | " + " | ".join(
         f"{np.mean([x[1] for x in table[(al, s)]]):.2f} / {np.mean([x[0] for x in table[(al, s)]]):.0f}"
         for al in ("hiro", "td3", "random")) + " |" for s in steps]
     final = {al: np.mean([x[1] for x in table[(al, steps[-1])]]) for al in ("hiro", "td3", "random")}
+    about = envs.describe(a.env, action_repeat=a.repeat)
     cmd = shlex.join([os.path.relpath(sys.executable), *sys.argv])
     readme = f"""# HIRO's cheap learning check: {a.env}
 
@@ -122,9 +125,10 @@ HIRO {runs['hiro'][1]:.0f} s, TD3 {runs['td3'][1]:.0f} s of training). Command:
 Budget: {a.steps:,} environment steps per seed (action repeat {a.repeat}: {a.steps // a.repeat:,} agent decisions),
 {a.start:,} of them uniform-random; seeds {a.seeds} packed in one process per algorithm; networks MLP 2 x {a.width}
 at both HIRO levels and for TD3; evaluation every {a.eval_every:,} steps, {a.eval_episodes} deterministic episodes
-per seed on seeded evaluation envs (the random policy on the same episodes). The maze is HIRO's U at scale 1: start
-in one arm, goal at the end of the other (straight-line distance about 2, a wall between); success = final distance
-<= 0.625 (HIRO's 5 at scale 8). HIRO: the dataclass's efficient-hrl settings with `{HIRO_POINT}` for the point;
+per seed on seeded evaluation envs (the random policy on the same episodes). The maze: {about['env_maze']} at scale
+{about['env_maze_scale']:g} ({about['env_gym_id']}, {about['env_backend']}, {about['env_max_episode_steps']} decisions
+per episode); success = final distance <= {about['env_success_radius']:g} (HIRO's 5 at scale 8).
+HIRO: the dataclass's efficient-hrl settings with `{HIRO_POINT}` for the point;
 TD3: its sfujim/TD3 defaults. Both with start_steps {a.start}.
 
 Final success rate (mean over seeds): HIRO {final['hiro']:.2f}, TD3 {final['td3']:.2f}, random {final['random']:.2f}.
