@@ -32,8 +32,7 @@ panels:
   - {title: "Fetch Slide SAC",  env: fetch:FetchSlide-v4,        variants: [SAC, SAC-D2RL]}
   - {title: "Fetch Slide HER",  env: fetch:FetchSlide-v4,        variants: [DDPG-HER, DDPG-HER-D2RL]}
   - {title: "Jaco Reach SAC (dm_control reach_site_features)", env: manip:reach_site_features, variants: [SAC, SAC-D2RL]}
-  - {title: "AntMaze HIRO (gymnasium-robotics U-maze: HIRO's map at scale 4, not 8; success = final distance <= 2.5)",
-     env: antmaze:AntMaze_UMaze-v5, variants: [HIRO, HIRO-D2RL]}
+  - {title: "AntMaze HIRO (HIRO's U map, scale 4 not 8)", env: antmaze:AntMaze_UMaze-v5, variants: [HIRO, HIRO-D2RL]}
   - {title: "Baxter Block Join+Lift (robosuite TwoArmLift)",   env: robosuite:TwoArmLift,      variants: [SAC, SAC-D2RL],
      unavailable: "robosuite is not installed, and robosuite 1.5.2 (the nearest Baxter two-arm lift) fails at start-up with our mujoco 3.11.0 ('MjData' object has no attribute 'qM'); it runs only patched, and patching a dependency at run time is not allowed"}
 hyperparameters:
