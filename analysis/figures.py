@@ -136,7 +136,7 @@ def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, sou
                 unavailable.append(f"{title} ({why})")
             ax.text(0.5, 0.5, textwrap.fill(why, width=40), ha="center", va="center", transform=ax.transAxes,
                     color="gray", fontsize=8)
-        ax.set_title(title, fontsize=10)
+        ax.set_title(textwrap.fill(title, width=50), fontsize=10)  # long panel titles must not run into the next
         ax.set_xlabel(STEPS_LABEL)
         ax.set_ylabel(metric_label(metric))
         ax.grid(alpha=0.3)
