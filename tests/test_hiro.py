@@ -227,3 +227,20 @@ def test_cli_bad_input_exits_2_and_writes_nothing(args, message, tmp_path, monke
     assert e.value.code == 2
     assert message in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+# ---- learning ---------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_hiro_learns_to_reach_the_goal_of_an_open_room():
+    """bench/hiro_learning.py's setting, seed 0, 12k steps: HIRO ends within the success radius in most evaluation
+    episodes, where a uniform-random policy does in 0.17 of them (results/quick/hiro-pointmaze: -1076 return)."""
+    hp = {"start_steps": 1000, "subgoal_dims": 2, "subgoal_xy_range": 1.0, "meta_exploration_noise": 0.2,
+          "exploration_noise": 0.1}
+    cfg = _cfg(env="pointmaze:PointMaze_Open-v3", seeds=(0,), steps=12_000, eval_every=2000, eval_episodes=10,
+               action_repeat=2, policy_width=64, q_width=64, srank_samples=64, hp=hp)
+    sink = MemorySink()
+    train(cfg, sink, progress=False)
+    success, ret = sink.curve(0, "eval/success"), sink.curve(0, "eval/return")
+    assert success[0][1] == 0.0  # it starts where random does
+    assert success[-1][0] == 12_000 and success[-1][1] >= 0.5
+    assert ret[-1][1] > -700.0
