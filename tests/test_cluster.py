@@ -423,7 +423,8 @@ def _run(tmp_path: Path, scope: Scope, cl: Cluster, log: Log, MlflowClient) -> N
     assert {n for n in seen if seen[n]} == {"head", "worker"}, seen
     # everything the test started listened on the loopback interface only; nothing crossed the nodes' folders
     assert sockets and all(is_loopback(a) for _, a in sockets), sockets
-    assert not list(cl.folder("worker").rglob("checkpoint.pt")), "a checkpoint was left on the worker's disk"
+    left = [c.parent.name.split("-")[2] for c in cl.folder("worker").rglob("checkpoint.pt")]
+    assert left == [h], left  # only the killed trial's working copy, on the dead node's own disk
     assert not (cl.folder("head") / "results" / "checkpoints").exists()
 
 
@@ -434,3 +435,53 @@ def test_experiments_d2rl_creates_are_model_training_experiments(tmp_path):
     sink = MLflowSink(f"sqlite:///{tmp_path / 'mlflow.db'}", "d2rl")
     exp = sink.client.get_experiment(sink.experiment_id())
     assert exp.tags.get("mlflow.experimentKind") == "custom_model_development", exp.tags
+
+
+@pytest.mark.slow
+def test_rerun_after_a_killed_driver_resumes_from_the_storage(tmp_path, scope):
+    """With --storage (here a local Ray): SIGKILL the sweep's driver once a checkpoint is in the storage, run the
+    same command again: the trial resumes from the newest stored checkpoint into its run (same id, resumed=true,
+    the points before the kill as they were), nothing under <results>/checkpoints."""
+    from mlflow.tracking import MlflowClient
+
+    exp, results, shared = tmp_path / "exp", tmp_path / "results", scope.dir / "shared"
+    write_artifact(exp, "figure98", ["gym:Pendulum-v1"], [("MLP-2", "sac", "mlp", 2)], steps=STEPS,
+                   eval_every=EVAL_EVERY, seeds=[0])
+    (trial,) = E.load("figure98", exp).trials("smoke")
+    h, uri = identity.trial_hash(trial.cfg), f"sqlite:///{results / 'mlflow.db'}"
+    root = Path(checkpoints.storage_root(str(shared), uri, "d2rl"))
+    cmd = [SWEEP_BIN, "reproduce", "--figure", "98", "--profile", "smoke", "--experiments-dir", str(exp),
+           "--results-dir", str(results), "--storage", str(shared)]
+
+    def mid_run() -> int:
+        steps = stored_steps(root, h).values()
+        return max(steps) if steps and EVAL_EVERY <= max(steps) < STEPS else 0
+
+    log1 = tmp_path / "first.log"
+    p = scope.spawn(cmd, log1, tmp_path / "cwd")
+    while True:  # held still while checked, as in test_faults
+        wait_for(mid_run, 900, "a stored checkpoint before the last step", p, log1)
+        frozen = scope.freeze()
+        if mid_run():
+            break
+        scope.thaw(frozen)
+    scope.kill_group(p)
+    scope.kill_leftovers()
+    client = MlflowClient(uri)
+    exp_id = client.get_experiment_by_name("d2rl").experiment_id
+    (run,) = client.search_runs([exp_id])
+    assert run.info.status == "RUNNING"
+    hist_at_kill = histories(client, run.info.run_id)
+
+    log2 = tmp_path / "second.log"
+    p2 = scope.spawn(cmd, log2, tmp_path / "cwd")
+    assert p2.wait(timeout=900) == 0, log2.read_text()[-4000:]
+    assert "1 run(s) still RUNNING from an earlier sweep that died" in log2.read_text()
+    (r,) = client.search_runs([exp_id])
+    assert r.info.run_id == run.info.run_id and r.info.status == "FINISHED" and r.data.tags["resumed"] == "true"
+    hist = histories(client, r.info.run_id)
+    check_complete(hist, STEPS, EVAL_EVERY)
+    for k, pts in hist_at_kill.items():
+        assert hist[k][: len(pts)] == pts, k
+    assert len({m.parent.parent for m in root.glob(f"*/{h}/checkpoint_*")}) == 2  # one trial folder per sweep
+    assert not (results / "checkpoints").exists()

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from d2rl import identity
 from d2rl.config import RunConfig
-from d2rl.sweep import checkpoints
+from d2rl.sweep import checkpoints, store
 from d2rl.sweep.checkpoints import trial_dir
 from d2rl.sweep.plan import Plan
 from d2rl.sweep.view import LiveView, fmt_seeds
@@ -79,7 +79,7 @@ def run_unit(config: dict, units: list[dict], tracking_uri: str, experiment: str
             start, where = checkpoints.newest_stored(stored, h), "the newest checkpoint an earlier sweep stored"
         if start is not None:
             start.to_directory(local)
-            why = checkpoints.check_runs(Path(local), _client(tracking_uri))
+            why = checkpoints.check_runs(Path(local), store.client(tracking_uri))
             print(f"trial {h} on node {_node()}: {where} {start.path} (step {start.get_metadata().get('step')})"
                   + (f" {why}: starting fresh" if why else ""), flush=True)
             if why:
@@ -91,12 +91,6 @@ def run_unit(config: dict, units: list[dict], tracking_uri: str, experiment: str
             tune.report({"env_step": step}, checkpoint=checkpoints.to_report(path.parent, step, h))
 
         return _train_unit(cfg, u["tags"], tracking_uri, experiment, Path(local), report)
-
-
-def _client(tracking_uri: str):
-    from d2rl.sweep import store
-
-    return store.client(tracking_uri)
 
 
 def _node() -> str:
