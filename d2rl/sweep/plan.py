@@ -153,9 +153,12 @@ def artifact_plan(art: Artifact, profile: str, seeds) -> ArtifactPlan:
     """The trials of `art` that can run, the others in `unavailable` with their reasons; a bad declaration, or
     nothing buildable, refuses the whole artifact (`missing`)."""
     left_out = art.unavailable(profile)
-    trials = [t for t in art.trials(profile, seeds) if (t.env, t.variant.label) not in left_out]
-    missing = art.errors(profile) or ([] if trials else art.missing(profile))
-    return ArtifactPlan(art, trials, missing=missing, unavailable={} if missing else left_out)
+    trials = art.trials(profile, seeds)
+    runnable = [t for t in trials if (t.env, t.variant.label) not in left_out]
+    missing = art.errors(profile) or ([] if runnable else art.missing(profile))
+    if missing:  # refused: the plan shows its whole grid
+        return ArtifactPlan(art, trials, missing=missing)
+    return ArtifactPlan(art, runnable, unavailable=left_out)
 
 
 def refusal(plan: Plan, all_selected: bool) -> str | None:
