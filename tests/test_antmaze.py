@@ -45,6 +45,14 @@ def test_describe_records_id_version_scale_and_radius():
     assert p["env_version"] == "v3" and p["env_maze_scale"] == 1.0 and p["env_max_episode_steps"] == 300
 
 
+def test_open_room_has_start_and_goal_in_opposite_corners():
+    env = envs.make("pointmaze:PointMaze_Open-v3", seed=0)
+    obs, _ = env.reset()
+    assert obs.shape == (7,) and np.linalg.norm(obs[:2] - obs[-2:]) > 3.0  # about 4.5 apart, cells of 1
+    assert envs.describe("pointmaze:PointMaze_Open-v3")["env_maze"] == "open room, opposite corners"
+    env.close()
+
+
 def test_seeded_episodes_repeat():
     a, b = envs.make(POINT, seed=5), envs.make(POINT, seed=5)
     oa, ob = a.reset()[0], b.reset()[0]
