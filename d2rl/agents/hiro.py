@@ -418,7 +418,8 @@ class HIRO:
     # -- learning
     def update(self, b: dict[str, Tensor]) -> dict[str, Tensor]:
         """One low-level TD3 step on ``b`` (from ``self.replay.sample``); every c-th call also one corrected
-        high-level step."""
+        high-level step, once every member has stored a segment (always so after a random start of >= c steps, so
+        members stay independent: a packed member trains as a run of its seed alone, tests/test_hiro.py)."""
         hp = self.hp
         B = b["s"].shape[1]
         eps = self.noise.normal(B, self.act_dim).to(self.device)
