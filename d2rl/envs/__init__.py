@@ -74,14 +74,14 @@ def _close(word: str, choices) -> str:
 
 # ---- the families: one block of small functions each, and a row in FAMILY_TABLE -----------------------
 def _gym_check(env_id: str, obs: str) -> None:
-    if env_id not in gym.registry:
-        raise ConfigError(
-            f"Gymnasium id {env_id!r} is not registered (gymnasium {gym.__version__}){_close(env_id, gym.registry)}"
     from d2rl.envs.fetch import gym_id_problem
 
     problem = gym_id_problem(env_id)  # a goal env's dict observations: refused whatever was imported before
     if problem:
         raise ConfigError(problem)
+    if env_id not in gym.registry:
+        raise ConfigError(
+            f"Gymnasium id {env_id!r} is not registered (gymnasium {gym.__version__}){_close(env_id, gym.registry)}"
         )
     if obs == "pixels":
         raise ConfigError(
