@@ -149,6 +149,10 @@ def _sweep(plan: Plan, args: argparse.Namespace, root, lock: SweepLock, out, err
               "command again to resume them from their checkpoints", file=out)
     if plan.refused:
         print(f"refused (cannot run yet): {', '.join(plan.refused)}", file=out)
+    for it in plan.items:
+        if it.unavailable:
+            print(f"unavailable, not run: {len(it.unavailable)} cell(s) of {it.artifact.name} (reasons in the plan "
+                  "above)", file=out)
     if failed or errors or unfinished:
         if unfinished and not failed and not errors:
             print(f"{unfinished} runs did not finish (see {plan.results / 'ray'})", file=out)
