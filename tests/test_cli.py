@@ -9,7 +9,7 @@ BAD = [
     (["--env", "atari:Pong"], "atari"),
     (["--env", "gym:NoSuchEnv-v0"], "NoSuchEnv-v0"),
     (["--env", "dmc:cheetah-fly"], "cheetah-fly"),
-    (["--env", "antmaze:AntMaze_UMaze-v5"], "not implemented yet"),
+    (["--env", "robosuite:TwoArmLift"], "environment family 'robosuite' is declared but not implemented yet"),
     (["--algo", "ddpg_her", "--env", "gym:Pendulum-v1"], "algo 'ddpg_her' uses hindsight replay and needs goals, "
      "which 'gym:Pendulum-v1' has not; goal-conditioned families: fetch"),
     (["--algo", "sac_her", "--env", "dmc:cheetah-run"], "or a goal-less algorithm: sac, td3, ddpg"),
@@ -18,7 +18,7 @@ BAD = [
     (["--env", "gym:FetchReach-v4"], "gym:FetchReach-v4 is a goal-conditioned env with dict observations "
      "(observation, achieved_goal, desired_goal), which the gym family does not take; for this task use "
      "fetch:FetchReach-v4 (goal-conditioned families: fetch"),
-    (["--arch", "densenet"], "unknown policy arch 'densenet'; valid choices: d2rl, mlp, resnet"),
+    (["--arch", "densenet"], "unknown policy arch 'densenet'; valid choices: bronet, d2rl, mlp, resnet, simba"),
     (["--depth", "0"], "--depth must be >= 1, got 0"),
     (["--q-depth", "-2"], "--q-depth must be >= 1, got -2"),
     (["--width", "0"], "--width must be >= 1, got 0"),
