@@ -34,11 +34,11 @@ profiles:
     eval_episodes: 10
     start_steps: null
   quick:
-    note: "Fetch Reach only, learnt for real: 6 members x 4k steps, 40 updates per 100 steps (~10k member-updates). Push, PickAndPlace and Slide need about 1M+ steps with one worker (wave2-agents-envs.md): at a quick budget their success stays near 0, so they are left to the paper profile (the smoke profile still runs them)"
+    note: "Fetch Reach only, learnt for real: 6 members x 4k steps at HER's width 256, 40 updates per 100 steps (~10k member-updates). Push, PickAndPlace and Slide need about 1M+ steps with one worker (wave2-agents-envs.md): at a quick budget their success stays near 0, so they are left to the paper profile (the smoke profile still runs them)"
     envs: [fetch:FetchReach-v4]
     steps: 4000
     seeds: [0, 1, 2]
-    width: 64
+    width: 256                 # HER's own: D2RL is compared at the width the paper uses
     eval_every: 500
     eval_episodes: 10
     start_steps: null          # the algorithm's value (0: random_eps explores from the start, as baselines)
