@@ -167,7 +167,8 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
         where = source + stale_note(df, a, args.profile)
         if a.kind == "figure":
             written += figures.plot_figure(sel, a, out, source=where, unbuilt=pieces,
-                                           random=floor.means(rand, a, args.profile))
+                                           random={m: floor.means(rand, a, args.profile, m)
+                                                   for m in (getattr(a, "metrics", None) or [a.metric])})
         else:
             written += tables.write_table(sel, a, args.profile, out, source=where, unbuilt=pieces)
 

@@ -75,11 +75,11 @@ def figure_panels(artifact: Any) -> list[tuple[str, str, list[str]]]:
 
 def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | None = None,
                 source: str | None = None, unbuilt: dict[tuple[str, str], list[str]] | None = None,
-                random: dict[str, float] | None = None) -> list[Path]:
+                random: dict[str, dict[str, float]] | None = None) -> list[Path]:
     """Write ``<out_dir>/<artifact.name>.png`` and ``.pdf``; returns the paths.
 
     ``source`` (the store or table read) and ``unbuilt`` (``select.unbuilt``) say why a panel or curve is empty;
-    ``random`` (env -> the uniform-random policy's mean, ``analysis.floor``) is drawn as a dotted line."""
+    ``random`` (metric -> env -> the uniform-random policy's mean, ``analysis.floor``) is drawn as a dotted line."""
     fig = draw_figure(sel, artifact, metric, source, unbuilt, random)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{artifact.name}.png", out_dir / f"{artifact.name}.pdf"]
@@ -90,11 +90,15 @@ def plot_figure(sel: pd.DataFrame, artifact: Any, out_dir: Path, metric: str | N
 
 
 def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, source: str | None = None,
-                unbuilt: dict[tuple[str, str], list[str]] | None = None, random: dict[str, float] | None = None) -> Any:
-    """The figure of ``plot_figure``, not saved (the caller closes it)."""
+                unbuilt: dict[tuple[str, str], list[str]] | None = None,
+                random: dict[str, dict[str, float]] | None = None) -> Any:
+    """The figure of ``plot_figure``, not saved (the caller closes it). A panel that declares its own
+    ``metric`` (Figure 5's success rates) plots that one; the others plot ``metric`` (the artifact's)."""
     metric = metric or artifact.metric
-    data = curves(sel, metric)
     panels = figure_panels(artifact)
+    declared = getattr(artifact, "panels", None) or []
+    panel_metrics = [(declared[i].get("metric") if declared else None) or metric for i in range(len(panels))]
+    data_of = {m: curves(sel, m) for m in set(panel_metrics)}
     ncols = min(len(panels), 3) or 1
     nrows = max(1, math.ceil(len(panels) / ncols))
     b = budget(sel, metric)
@@ -111,6 +115,7 @@ def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, sou
     color_of = {v.label: colors[j % len(colors)] for j, v in enumerate(artifact.variants)}
     for i, (title, env, labels) in enumerate(panels):
         ax = axes[i // ncols][i % ncols]
+        data = data_of[panel_metrics[i]]
         d_env = data[(data["env"] == env) & data["variant"].isin(labels)]
         for label in labels:
             d = d_env[d_env["variant"] == label].sort_values("step")
@@ -128,8 +133,9 @@ def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, sou
             if int(d["dropped"].iloc[0]):
                 notes.append(f"{env_label(env)}/{label}: {int(d['dropped'].iloc[0])} evaluation step(s) "
                              "not shared by all seeds left out")
-        if not d_env.empty and env in (random or {}):
-            ax.axhline(random[env], color="gray", ls=":", lw=1.2, label="uniform random")
+        level = (random or {}).get(panel_metrics[i], {}).get(env)
+        if not d_env.empty and level is not None:
+            ax.axhline(level, color="gray", ls=":", lw=1.2, label="uniform random")
         if d_env.empty:
             why = empty_reason(env, labels, unbuilt, source)
             if all((env, lab) in (unbuilt or {}) for lab in labels):
@@ -138,7 +144,7 @@ def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, sou
                     color="gray", fontsize=8)
         ax.set_title(textwrap.fill(title, width=50), fontsize=10)  # long panel titles must not run into the next
         ax.set_xlabel(STEPS_LABEL)
-        ax.set_ylabel(metric_label(metric))
+        ax.set_ylabel(metric_label(panel_metrics[i]))
         ax.grid(alpha=0.3)
         if not d_env.empty:
             ax.legend(fontsize=7, loc="best")

@@ -87,14 +87,16 @@ def _baseline_trials(a: Any, profile: str) -> list[Any]:
     return [t for t in trials if base.get(t.env) == t.variant.label]
 
 
-def means(rand: pd.DataFrame, a: Any, profile: str) -> dict[str, float]:
-    """env -> the random policy's mean of the artifact's metric over the seeds and episodes that profile uses."""
+def means(rand: pd.DataFrame, a: Any, profile: str, metric: str | None = None) -> dict[str, float]:
+    """env -> the random policy's mean of ``metric`` (default: the artifact's) over the seeds and episodes that
+    profile uses."""
+    metric = metric or a.metric
     out: dict[str, float] = {}
     if rand.empty:
         return out
     for t in _baseline_trials(a.owner if getattr(a, "reused", None) is not None else a, profile):
         r = rand[(rand["env"] == t.env) & (rand["episodes"] == t.cfg.eval_episodes)
-                 & (rand["metric"] == a.metric) & rand["seed"].isin(t.cfg.seeds)]
+                 & (rand["metric"] == metric) & rand["seed"].isin(t.cfg.seeds)]
         if len(r):
             out[t.env] = float(r["value"].mean())
     return out

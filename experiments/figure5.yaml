@@ -7,7 +7,8 @@ name: figure5
 kind: figure
 title: "Manipulation and locomotion: baseline vs D2RL (SAC, DDPG+HER, HIRO)"
 claims: [9]          # D2RL helps on manipulation and hierarchical tasks
-metric: eval/return
+metric: eval/return   # what the claims read; a panel with a success signal plots eval/success (its `metric`)
+metrics: [eval/return, eval/success]
 envs:
   - fetch:FetchReach-v4
   - fetch:FetchSlide-v4
@@ -28,11 +29,11 @@ comparisons:
   - [DDPG-HER, DDPG-HER-D2RL]
   - [HIRO, HIRO-D2RL]
 panels:
-  - {title: "Fetch Reach SAC",  env: fetch:FetchReach-v4,        variants: [SAC, SAC-D2RL]}
-  - {title: "Fetch Slide SAC",  env: fetch:FetchSlide-v4,        variants: [SAC, SAC-D2RL]}
-  - {title: "Fetch Slide HER",  env: fetch:FetchSlide-v4,        variants: [DDPG-HER, DDPG-HER-D2RL]}
+  - {title: "Fetch Reach SAC",  env: fetch:FetchReach-v4,        variants: [SAC, SAC-D2RL], metric: eval/success}
+  - {title: "Fetch Slide SAC",  env: fetch:FetchSlide-v4,        variants: [SAC, SAC-D2RL], metric: eval/success}
+  - {title: "Fetch Slide HER",  env: fetch:FetchSlide-v4,        variants: [DDPG-HER, DDPG-HER-D2RL], metric: eval/success}
   - {title: "Jaco Reach SAC (dm_control reach_site_features)", env: manip:reach_site_features, variants: [SAC, SAC-D2RL]}
-  - {title: "AntMaze HIRO (HIRO's U map, scale 4 not 8)", env: antmaze:AntMaze_UMaze-v5, variants: [HIRO, HIRO-D2RL]}
+  - {title: "AntMaze HIRO (HIRO's U map, scale 4 not 8)", env: antmaze:AntMaze_UMaze-v5, variants: [HIRO, HIRO-D2RL], metric: eval/success}
   - {title: "Baxter Block Join+Lift (robosuite TwoArmLift)",   env: robosuite:TwoArmLift,      variants: [SAC, SAC-D2RL],
      unavailable: "robosuite is not installed, and robosuite 1.5.2 (the nearest Baxter two-arm lift) fails at start-up with our mujoco 3.11.0 ('MjData' object has no attribute 'qM'); it runs only patched, and patching a dependency at run time is not allowed"}
 hyperparameters:

@@ -397,3 +397,13 @@ def test_profile_variants_unknown_label_is_named(tmp_path):
     d = _write(tmp_path, "figure3", lambda r: r["profiles"]["quick"].update(variants=["SAC", "SAC-D2RL8"]))
     with pytest.raises(ConfigError, match=r"profiles\.quick\.variants.*'SAC-D2RL8' is not one of this artifact's"):
         E.load("figure3", d)
+
+
+def test_panel_metric_must_be_one_of_the_metrics(tmp_path, arts):
+    assert [p.get("metric") for p in arts["figure5"].panels][:3] == ["eval/success"] * 3
+
+    def bad(r):
+        r["panels"][0]["metric"] = "eval/sucess"
+
+    with pytest.raises(ConfigError, match=r"panels\[0\]\.metric.*'eval/sucess' is not one of metrics"):
+        E.load("figure5", _write(tmp_path, "figure5", bad))

@@ -72,3 +72,33 @@ def test_random_table_is_cached_and_only_missing_rows_measured(tmp_path):
     stamp = cache.stat().st_mtime_ns
     t2 = floor.random_table(one, "smoke", cache)
     assert cache.stat().st_mtime_ns == stamp and t2.equals(pd.read_csv(cache))  # nothing new: not rewritten
+
+
+def test_a_panel_plots_its_own_metric_with_the_random_level():
+    """Figure 5's Fetch panels plot success rate (their `metric`), the Jaco panel the artifact's return; each
+    draws the random policy's level of the metric it plots."""
+    import matplotlib.pyplot as plt
+
+    from analysis import figures
+
+    art = E.load("figure5")
+    rows = []
+    for env, metric, v in [("fetch:FetchReach-v4", "eval/success", 0.8), ("fetch:FetchReach-v4", "eval/return", -9.0),
+                           ("manip:reach_site_features", "eval/return", 120.0)]:
+        for s in (0, 1):
+            for step in (1000, 2000):
+                rows.append({"variant": "SAC", "env": env, "seed": s, "step": step, "metric": metric, "value": v,
+                             "run": f"{env}{s}", "status": "FINISHED", "width": 64, "policy_width": 64,
+                             "q_width": 64})
+    sel = pd.DataFrame(rows)
+    fig = figures.draw_figure(sel, art, random={"eval/success": {"fetch:FetchReach-v4": 0.05},
+                                                "eval/return": {"manip:reach_site_features": 3.0}})
+    try:
+        axes = {ax.get_title(): ax for ax in fig.axes}
+        reach, jaco = axes["Fetch Reach SAC"], next(a for t, a in axes.items() if t.startswith("Jaco"))
+        assert reach.get_ylabel() == "success rate" and jaco.get_ylabel() == "evaluation return"
+        assert [ln.get_ydata()[0] for ln in reach.get_lines() if ln.get_label() == "uniform random"] == [0.05]
+        assert max(reach.get_lines()[0].get_ydata()) == pytest.approx(0.8)  # the success curve, not the return
+        assert [ln.get_ydata()[0] for ln in jaco.get_lines() if ln.get_label() == "uniform random"] == [3.0]
+    finally:
+        plt.close(fig)

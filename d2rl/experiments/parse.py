@@ -34,7 +34,7 @@ _TOP_KEYS_OPTIONAL = (
 _VARIANT_KEYS = ("label", "algo", "obs", "policy_arch", "policy_depth", "q_arch", "q_depth")
 _HP_GROUP_KEYS = ("algo", "source", "values", "envs", "note")
 _PANEL_KEYS = ("title", "env", "variants")
-_PANEL_KEYS_OPTIONAL = ("unavailable",)
+_PANEL_KEYS_OPTIONAL = ("unavailable", "metric")
 
 
 def parse_variant(d: Any, where: str) -> Variant:
@@ -156,6 +156,10 @@ def load_file(path: str | Path, directory: str | Path | None = None, _stack: tup
         panel = {"title": read_str(p["title"], f"{pw}.title"), "env": p["env"], "variants": list(p["variants"])}
         if "unavailable" in p:  # the reason the panel cannot be built here (shown in the plan and the figure)
             panel["unavailable"] = read_str(p["unavailable"], f"{pw}.unavailable")
+        if "metric" in p:  # what this panel plots (Figure 5: success rate where the task reports one)
+            panel["metric"] = read_str(p["metric"], f"{pw}.metric")
+            if panel["metric"] not in metrics:
+                raise fail(f"{pw}.metric", f"{panel['metric']!r} is not one of metrics {metrics}")
         panels.append(panel)
     if panels:
         unused = [e for e in envs if e not in {p["env"] for p in panels}]
