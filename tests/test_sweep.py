@@ -65,6 +65,18 @@ def test_all_dry_run_lists_refused(tmp_path):
     assert not (tmp_path / "results").exists()
 
 
+def test_all_with_an_optional_profile_runs_where_declared(tmp_path):
+    """`--all --profile evidence`: the artifacts that declare no evidence profile are listed as refused, with
+    the reason, and the others are planned (a single artifact without it is still an error)."""
+    rc, out, _ = _run(["--all", "--profile", "evidence", "--dry-run"], tmp_path)
+    assert rc == 0
+    assert "figure3 [evidence]" in out and "total to run:" in out
+    refused = out.split("refused (cannot run yet): ")[-1].splitlines()[0]
+    assert "figure5" in refused and "figure3" not in refused
+    assert "declares no 'evidence' profile" in out.split("figure5 [evidence]")[1]
+    assert not (tmp_path / "results").exists()
+
+
 @pytest.mark.parametrize("argv,pattern", [
     (["--table", "4"], "unknown --table '4'; valid choices: 1, 2, 3"),
     (["--figure", "6c"], "unknown --figure '6c'; valid choices: 2, 3, 4, 5, 6a, 6b, 7"),

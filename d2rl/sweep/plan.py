@@ -125,8 +125,11 @@ def make_plan(args: argparse.Namespace) -> Plan:
 
     items = []
     for name in selected:
-        art = load(name, getattr(args, "experiments_dir", None)).for_profile(args.profile)
-        items.append(artifact_plan(art, args.profile, seeds))
+        art = load(name, getattr(args, "experiments_dir", None))
+        if args.all and args.profile not in art.owner.profiles:  # --all: an optional profile runs where declared
+            items.append(ArtifactPlan(art, [], missing=[f"declares no {args.profile!r} profile"]))
+            continue
+        items.append(artifact_plan(art.for_profile(args.profile), args.profile, seeds))
     plan = Plan(args.profile, items, uri, args.experiment, results, concurrency=args.max_concurrent)
     try:
         if uri.startswith(("http://", "https://")):
