@@ -264,8 +264,8 @@ def test_planned_families_not_buildable(family):
 
 
 def test_families_and_describe_gym():
-    assert envs.FAMILIES == ("gym", "dmc", "rwrl", "fetch", "manip")
-    assert set(envs.PLANNED_FAMILIES) == {"antmaze", "robosuite"} and envs.GOAL_FAMILIES == ("fetch",)
+    assert envs.FAMILIES == ("gym", "dmc", "rwrl", "fetch", "manip", "antmaze", "pointmaze")
+    assert set(envs.PLANNED_FAMILIES) == {"robosuite"} and envs.GOAL_FAMILIES == ("fetch",)
     d = describe("gym:HalfCheetah-v5")
     assert d["env_family"] == "gym" and d["env_id"] == "HalfCheetah-v5" and d["env_version"] == "v5"
     assert d["env_action_repeat"] == 1 and d["env_max_episode_steps"] == 1000 and d["env_obs"] == "states"

@@ -72,7 +72,7 @@ def test_point_hash_is_the_declared_hash_older_runs_carry():
     assert identity.point_hash(CFG, 0) == legacy
 
 
-@pytest.mark.parametrize("spec", ["antmaze:AntMaze_UMaze-v5", "robosuite:TwoArmLift"])
+@pytest.mark.parametrize("spec", ["robosuite:TwoArmLift", "robosuite:Lift"])
 def test_unbuilt_parts_still_have_a_stable_identity(spec):
     cfg = CFG.replace(env=spec)
     assert identity.member_hash(cfg, 0) == identity.member_hash(cfg, 0)
