@@ -303,8 +303,9 @@ BAD_FILE = [  # (id, change to a valid tiny file, what the message must contain)
     ("unknown profile in file", lambda d: d["profiles"].update(fast=dict(_prof(d))),
      ["['fast']", "valid keys: paper, quick, smoke"]),
     ("unknown arch", lambda d: d["variants"][1].update(policy_arch="densenet"),
-     ["unknown policy arch 'densenet'", "valid choices: d2rl, mlp, resnet"]),
-    ("unknown algo", lambda d: d["variants"][1].update(algo="ppo"), ["algorithm 'ppo' is not built yet",
+     ["unknown policy arch 'densenet'", "valid choices: bronet, d2rl, mlp, resnet, simba"]),
+    # one unbuilt algorithm leaves its trials out and runs the rest (named in the plan): with none built, refused
+    ("unknown algo", lambda d: [v.update(algo="ppo") for v in d["variants"]], ["algorithm 'ppo' is not built yet",
                                                                      "built: sac, td3, ddpg, curl"]),
     ("unknown env", lambda d: d.update(envs=["gym:NoSuchEnv-v0"]), ["'NoSuchEnv-v0' is not registered"]),
     ("unknown hyperparameter", lambda d: _prof(d)["hp"].update(learning_rate=0.1),
