@@ -145,6 +145,8 @@ def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, sou
         ax.set_title(textwrap.fill(title, width=50), fontsize=10)  # long panel titles must not run into the next
         ax.set_xlabel(STEPS_LABEL)
         ax.set_ylabel(metric_label(panel_metrics[i]))
+        if metric_label(panel_metrics[i]) == "success rate":  # a rate: the whole [0, 1] range, so 0 reads as 0
+            ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
         if not d_env.empty:
             ax.legend(fontsize=7, loc="best")

@@ -125,8 +125,11 @@ def unbuilt(artifact: Any, profile: str) -> dict[tuple[str, str], list[str]]:
 
 
 def member_runs(df: pd.DataFrame, artifact: Any, profile: str) -> tuple[int, int]:
-    """(declared members of ``artifact`` with a run in ``df``, whatever its status; declared members)."""
+    """(declared members of ``artifact`` with a run in ``df``, whatever its status; declared members that can
+    run here: those of an unavailable or unbuilt panel (Figure 5's Baxter) are not counted)."""
     members = artifact.member_hashes(profile)
+    gone = unbuilt(artifact, profile)
+    members = {h: m for h, m in members.items() if (m[1], m[0]) not in gone}
     return int(df.loc[df["config_hash"].isin(members.keys()), "config_hash"].nunique()), len(members)
 
 
