@@ -178,7 +178,8 @@ def render(cs: list[Check], profile: str) -> list[str]:
            ""]
     out += [c.line() for c in cs]
     failing = [c for c in cs if c.learns is False]
+    measured = [c for c in cs if c.learns is not None]
     if failing:
-        out += ["", f"{len(failing)} of {len(cs)} baselines do not clear the bar: verdicts drawn on those envs "
-                    "compare variants that have barely learned."]
+        out += ["", f"{len(failing)} of {len(measured)} baselines with runs do not clear the bar: verdicts drawn on "
+                    "those envs compare variants that have barely learned."]
     return out + [""]

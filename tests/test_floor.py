@@ -59,7 +59,7 @@ def test_checks_compare_the_final_mean_with_the_bar(tmp_path):
     (c,) = [c for c in floor.checks(weak, {"figure3": art}, "smoke", rand) if c.env == env]
     assert c.learns is False and "does NOT clear the bar" in c.line()
     text = "\n".join(floor.render([c], "smoke"))
-    assert "1 of 1 baselines do not clear the bar" in text
+    assert "1 of 1 baselines with runs do not clear the bar" in text
 
 
 def test_random_table_is_cached_and_only_missing_rows_measured(tmp_path):
