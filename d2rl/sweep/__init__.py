@@ -11,7 +11,8 @@ tracking store, results folder; unreachable or unwritable is exit 2, in seconds,
 take the lock of each artifact on this store (`lock`; held by a live sweep: exit 2) → create the store and
 experiment from the driver, set aside checkpoints whose runs the store lacks (`checkpoints`) → one Ray Tune trial
 per packed grid point (`ray_launch`: 1 CPU each, at most `--max-concurrent` at once, checkpoints in
-`<results>/checkpoints/<store key>/<trial hash>`) with a one-line live view (`view`) → the list of failed runs
+`<results>/checkpoints/<store key>/<trial hash>`, or with `--storage` handed to Ray Tune's storage path, which
+every node of a cluster reads) with a one-line live view (`view`) → the list of failed runs
 (exit 1 if any) and the stale runs tagged `superseded` (`store`). `command` holds the arguments and this order.
 
 Faults: a trial whose worker dies (SIGKILL, OOM) is restarted up to TRIAL_RETRIES times and resumes from its last
