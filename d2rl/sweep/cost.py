@@ -24,11 +24,13 @@ TRAIN_COUNTS_AGENT_STEPS = False
 pixel run makes cfg.steps / R decisions and updates."""
 STEP_MS = 1.0
 """Per member per environment step: policy forward, replay insert and sampling, loop bookkeeping."""
-ENV_MS = {"gym": 0.15, "dmc": 0.1, "rwrl": 0.15, "fetch": 1.0, "antmaze": 0.4, "manip": 0.8, "robosuite": 2.0}
+ENV_MS = {"gym": 0.15, "dmc": 0.1, "rwrl": 0.15, "fetch": 1.0, "antmaze": 0.4, "pointmaze": 0.1, "manip": 0.8,
+          "robosuite": 2.0}
 """Simulator cost per step (environment.md: random-action steps per second here)."""
 RENDER_MS = 6.0
 """One 100x100 DM Control render at 'fast' quality (about 170 fps)."""
-EPISODE_STEPS = {"gym": 1000, "dmc": 1000, "rwrl": 1000, "fetch": 50, "antmaze": 700, "manip": 250, "robosuite": 500}
+EPISODE_STEPS = {"gym": 1000, "dmc": 1000, "rwrl": 1000, "fetch": 50, "antmaze": 500, "pointmaze": 300, "manip": 250,
+                 "robosuite": 500}
 DIMS = {  # (observation, action) of the trunks' inputs; paper appendix table and environment.md
     "gym:Ant-v5": (105, 8), "gym:HalfCheetah-v5": (17, 6), "gym:Hopper-v5": (11, 3),
     "gym:Humanoid-v5": (348, 17), "gym:Walker2d-v5": (17, 6),
@@ -44,8 +46,13 @@ PIXEL_REPEAT = {"finger-spin": 2, "walker-walk": 2, "cartpole-swingup": 8}  # el
 
 
 def _trunk_params(arch: str, depth: int, width: int, d_in: int, d_out: int) -> int:
-    dense = arch == "d2rl"
-    hidden = (depth - 1) * (width + (d_in if dense else 0)) * width
+    """Weights of one trunk; SimBa's blocks widen to 4x, BroNet's hold two layers (their papers' blocks)."""
+    if arch == "simba":
+        hidden = depth * 8 * width * width
+    elif arch == "bronet":
+        hidden = depth * 2 * width * width
+    else:
+        hidden = (depth - 1) * (width + (d_in if arch == "d2rl" else 0)) * width
     return d_in * width + hidden + width * d_out
 
 
