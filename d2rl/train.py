@@ -59,6 +59,8 @@ class Members:
     """Agent decisions per episode by the env's time limit (0: none); HER's update cycles count episodes in it."""
     hindsight: bool = False
     """The replay relabels goals (a goal-conditioned algorithm): transitions carry the goal each step achieved."""
+    obs_norms: list = field(default_factory=list)
+    """SimBa's running observation normalisers inside the agent's trunks (found once; [] for the paper's)."""
 
     @property
     def K(self) -> int:
@@ -160,7 +162,8 @@ def build(cfg: RunConfig) -> Members:
                    train_envs=train_envs, eval_envs=eval_envs,
                    action_rngs=[np.random.default_rng([s, 0xAC7]) for s in seeds],
                    srank_rngs=[np.random.default_rng([s, 0x5A2]) for s in seeds], repeat=repeat,
-                   episode_steps=int(about["env_max_episode_steps"]), hindsight=agents.goal_conditioned(cfg.algo))
+                   episode_steps=int(about["env_max_episode_steps"]), hindsight=agents.goal_conditioned(cfg.algo),
+                   obs_norms=nets.obs_norms(agent.modules().values()))
 
 
 def run_params(m: Members) -> dict[str, Any]:
@@ -313,9 +316,8 @@ def choose_actions(m: Members, p: Progress) -> np.ndarray:
 
     First, SimBa's running observation normalisers (if any trunk has one) fold in the observations about to be
     acted on: once per decision, in training only, random start included (scale_rl's ObservationNormalizer)."""
-    norms = nets.obs_norms(m.agent.modules().values())
-    if norms:
-        nets.update_obs_norms(norms, torch.as_tensor(p.obs))
+    if m.obs_norms:
+        nets.update_obs_norms(m.obs_norms, torch.as_tensor(p.obs))
     if p.step < agents.start_env_steps(m.hp, m.repeat):
         act_dim = m.train_envs[0].action_space.shape[0]
         return np.stack([rng.uniform(-1.0, 1.0, act_dim) for rng in m.action_rngs]).astype(np.float32)
