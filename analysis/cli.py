@@ -34,7 +34,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "runs in the store are rewritten)")
     p.add_argument("--from-csv", type=Path, default=None, dest="from_csv",
                    help="read this tidy runs.csv instead of an MLflow store (default when no store exists: "
-                        "results/<profile>/runs.csv)")
+                        "results/<profile>/runs.csv); with --tracking-uri, the store's runs and this table's "
+                        "others (runs a sweep skipped with --finished-in)")
     p.add_argument("--artifact", default=None, help="restrict to one artifact, e.g. figure3 or table1")
     p.add_argument("--reps", type=int, default=None, help="bootstrap resamples (default 2000)")
     return p.parse_args(argv)
@@ -80,9 +81,13 @@ def read_table(args: argparse.Namespace, out: Path) -> tuple[Any, str, bool]:
 
     if args.from_csv is not None:
         try:
-            return load.read_runs_csv(args.from_csv), str(args.from_csv), True
+            table = load.read_runs_csv(args.from_csv)
+            if args.tracking_uri is None:
+                return table, str(args.from_csv), True
+            store = load.load_runs(args.tracking_uri, args.experiment, args.profile)
         except load.LoadError as e:
             raise UsageError(str(e)) from e
+        return load.union(store, table), f"{args.tracking_uri} + {args.from_csv}", False
     named = args.tracking_uri is not None or bool(os.environ.get("MLFLOW_TRACKING_URI"))
     uri = args.tracking_uri or load.default_tracking_uri()
     try:
@@ -137,12 +142,10 @@ def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
     if full or not from_csv or Path(source).resolve() != csv_path.resolve():
         table = df
         if not full and csv_path.is_file() and not from_csv:
-            old = load.read_runs_csv(csv_path)
-            # the store's own run of a configuration supersedes the committed one
-            old = old[~old["run"].isin(set(df["run"])) & ~old["config_hash"].isin(set(df["config_hash"].dropna()))]
-            if not old.empty:
-                table = pd.concat([df, old], ignore_index=True)
-                kept.append(f"{csv_path}: kept the rows of {old['run'].nunique()} run(s) not in {source}")
+            table = load.union(df, load.read_runs_csv(csv_path))
+            if len(table) > len(df):
+                kept.append(f"{csv_path}: kept the rows of {table['run'].nunique() - df['run'].nunique()} run(s) "
+                            f"not in {source}")
         written.append(load.write_runs_csv(table, out))
 
     # the uniform-random policy's score per env (measured once, cached in random.csv): figures draw it, claims

@@ -162,6 +162,13 @@ def read_runs_csv(path: Path) -> pd.DataFrame:
     return _typed(df)
 
 
+def union(store: pd.DataFrame, table: pd.DataFrame) -> pd.DataFrame:
+    """The store's runs, then the table's rows of runs the store does not hold: a store's own run of a
+    configuration (same run id or same config_hash) supersedes the table's."""
+    old = table[~table["run"].isin(set(store["run"])) & ~table["config_hash"].isin(set(store["config_hash"].dropna()))]
+    return pd.concat([store, old], ignore_index=True) if not old.empty else store
+
+
 def write_runs_csv(df: pd.DataFrame, out_dir: Path) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "runs.csv"

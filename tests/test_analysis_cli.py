@@ -141,6 +141,32 @@ def test_committed_runs_csv_alone_rebuilds_the_same_claims(tmp_path, declared, m
     assert code == 2 and "nope.csv" in capsys.readouterr().err
 
 
+def test_store_and_committed_table_together(tmp_path, declared, monkeypatch, capsys):
+    """`--from-csv T --tracking-uri U`: the store's runs plus the table's others (what a sweep skipped with
+    `--finished-in`); the store's run of a configuration supersedes the table's."""
+    from analysis.load import read_runs_csv
+
+    monkeypatch.chdir(tmp_path)
+    old_uri, new_uri = f"sqlite:///{tmp_path / 'old.db'}", f"sqlite:///{tmp_path / 'new.db'}"
+    _log(old_uri, tmp_path)                  # every seed: the evidence committed by an earlier sitting
+    assert cli.main(["all", "--tracking-uri", old_uri, "--out", str(tmp_path / "old"), "--reps", "100"]) == 0
+    claims_md = (tmp_path / "old" / "CLAIMS.md").read_text()
+    _log(new_uri, tmp_path, seeds=SEEDS[:1])  # this sitting's store: seed 0 again
+    out = tmp_path / "both"
+    assert cli.main(["all", "--tracking-uri", new_uri, "--from-csv", str(tmp_path / "old" / "runs.csv"),
+                     "--out", str(out), "--reps", "100"]) == 0
+    old, both = read_runs_csv(tmp_path / "old" / "runs.csv"), read_runs_csv(out / "runs.csv")
+    assert both["run"].nunique() == old["run"].nunique() == 2 * len(ENVS) * len(SEEDS)
+    seed0 = set(both.loc[both["seed"] == SEEDS[0], "run"])
+    assert not seed0 & set(old["run"])       # seed 0 rows are the new store's runs, not the table's
+    assert set(both.loc[both["seed"] != SEEDS[0], "run"]) <= set(old["run"])
+    assert (out / "CLAIMS.md").read_text().split("\n| 2 |")[1].split("\n")[0] == \
+        claims_md.split("\n| 2 |")[1].split("\n")[0]
+    code = cli.main(["all", "--tracking-uri", f"sqlite:///{tmp_path / 'none.db'}", "--from-csv",
+                     str(tmp_path / "nope.csv")])
+    assert code == 2 and "nope.csv" in capsys.readouterr().err
+
+
 def test_any_declared_profile_name_works(tmp_path, declared, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     uri = f"sqlite:///{tmp_path / 'store.db'}"

@@ -207,3 +207,33 @@ def test_smoke_table_end_to_end_then_skip(tmp_path):
     df = pd.read_csv(out / "runs.csv")
     assert set(df["run"]) == set(ids) and set(df["artifact"]) == {"figure4"}
     assert {"eval/return", "srank/q_features"} <= set(df["metric"])
+
+
+def test_finished_in_a_committed_table_counts_as_done(tmp_path):
+    """`--finished-in runs.csv`: a run FINISHED in the committed table is not planned again (its store is gone),
+    one RUNNING or FAILED there is; a file that is not a runs.csv is refused with its name."""
+    t, u = E.load("figure2").trials("smoke")[:2]
+    done, running = identity.member_hash(t.cfg, t.cfg.seeds[0]), identity.member_hash(u.cfg, u.cfg.seeds[0])
+    table = tmp_path / "runs.csv"
+    table.write_text("run,config_hash,status,step,metric,value\n"
+                     f"r1,{done},FINISHED,600,eval/return,1.0\n"
+                     f"r2,{running},RUNNING,300,eval/return,0.5\n")
+    rc, base, _ = _run(["--figure", "2", "--profile", "smoke", "--dry-run"], tmp_path)
+    rc2, out, _ = _run(["--figure", "2", "--profile", "smoke", "--dry-run", "--finished-in", str(table)], tmp_path)
+    assert rc == rc2 == 0
+    n = int(base.split("to run: ")[1].split(" trials, ")[1].split(" runs")[0])
+    assert f"trials, {n - 1} runs" in out.split("to run: ")[1] and f"1 finished in {table}" in out
+
+    for bad, why in ((tmp_path / "nope.csv", "no such file"), (REPO / "README.md", "lacks column(s)")):
+        rc, _, err = _run(["--figure", "2", "--profile", "smoke", "--dry-run", "--finished-in", str(bad)], tmp_path)
+        assert rc == 2 and str(bad) in err and why in err
+
+
+def test_committed_evidence_table_still_matches_the_declared_runs(tmp_path):
+    """Figure 6a's evidence profile shares Neither and Both with Figure 2's committed runs: with the committed
+    table they count as done (their identities have not drifted), and only Policy-only and Q-only remain."""
+    table = REPO / "results" / "evidence" / "runs.csv"
+    rc, out, _ = _run(["--figure", "6a", "--profile", "evidence", "--dry-run", "--finished-in", str(table)], tmp_path)
+    assert rc == 0 and "10 finished in" in out
+    planned = out.split("to run: ")[1].split("total to run")[0]
+    assert "Policy-only" in planned and "Q-only" in planned and "Neither" not in planned and "Both" not in planned

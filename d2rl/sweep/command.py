@@ -52,6 +52,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "every node mounts at the same path (NFS, or a cluster of one machine)")
     p.add_argument("--experiments-dir", default=None,
                    help="folder of <artifact>.yaml declarations (default: $D2RL_EXPERIMENTS_DIR, else experiments/)")
+    p.add_argument("--finished-in", type=Path, default=None, metavar="RUNS_CSV",
+                   help="also count as done the FINISHED runs of this runs.csv (written by d2rl-plot, e.g. "
+                        "results/evidence/runs.csv) whose config_hash the plan would run: evidence accumulates "
+                        "over sittings even when their store is gone; d2rl-plot --from-csv with --tracking-uri "
+                        "then draws both")
     p.add_argument("--dry-run", action="store_true", help="print the grid and the cost; launch and write nothing")
     p.add_argument("--no-pack", action="store_true", help="one trial per seed instead of one per grid point")
 
@@ -162,7 +167,8 @@ def _sweep(plan: Plan, args: argparse.Namespace, root, lock: SweepLock, out, err
 
 def _nothing_to_run(plan: Plan, out) -> int:
     print_plan(plan, out=out, detail=False)
-    print("nothing to run: every run of the selection is FINISHED in MLflow", file=out)
+    where = f"MLflow or {plan.finished_in}" if plan.finished_in is not None else "MLflow"
+    print(f"nothing to run: every run of the selection is FINISHED in {where}", file=out)
     if plan.stale:  # their new runs finished in a sweep that died before it could tag them
         _supersede(plan, store.runs_by_hash(plan.tracking_uri, plan.experiment) or {}, out)
     return EXIT_OK

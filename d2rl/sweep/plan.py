@@ -44,6 +44,8 @@ class ArtifactPlan:
     unavailable: dict[tuple[str, str], list[str]] = field(default_factory=dict)
     """Trials left out of a runnable artifact: (env, variant label) -> reasons; `trials` holds the others."""
     finished: int = 0
+    in_table: int = 0
+    """Runs skipped because `--finished-in` holds them FINISHED (their store is elsewhere or gone)."""
     shared: int = 0
     """Runs that another selected artifact already plans (e.g. Table 3 and Figure 4)."""
 
@@ -61,6 +63,8 @@ class Plan:
     results: Path
     concurrency: int = 1
     store_checked: bool = False
+    finished_in: Path | None = None
+    """The runs.csv whose FINISHED runs count as done (`--finished-in`), or None."""
     left_running: list[str] = field(default_factory=list)
     """config_hash of planned runs that MLflow shows RUNNING: left by a killed sweep (resumed or replaced)."""
     stale: list[store.Stale] = field(default_factory=list)
@@ -144,7 +148,11 @@ def make_plan(args: argparse.Namespace) -> Plan:
         print(f"warning: cannot read MLflow at {uri!r} ({type(e).__name__}); counting nothing as finished",
               file=sys.stderr)
         runs = None
-    pack(plan, store.finished(runs), pack=not args.no_pack)
+    table = getattr(args, "finished_in", None)
+    if table is not None:
+        plan.finished_in = Path(table)
+    pack(plan, store.finished(runs), pack=not args.no_pack,
+         in_table=store.finished_in_table(table) if table is not None else set())
     plan.left_running = store.running(runs, plan.member_hashes)
     points = {identity.point_hash(t.cfg, s): identity.member_hash(t.cfg, s)
               for it in plan.items if not it.missing for t in it.trials for s in t.cfg.seeds}
@@ -176,8 +184,9 @@ def refusal(plan: Plan, all_selected: bool) -> str | None:
     return None
 
 
-def pack(plan: Plan, finished: set[str] | None, pack: bool) -> None:
-    """Fill each artifact's units with the seeds neither FINISHED nor planned by an artifact above."""
+def pack(plan: Plan, finished: set[str] | None, pack: bool, in_table: set[str] = frozenset()) -> None:
+    """Fill each artifact's units with the seeds neither FINISHED (in the store, or in the `--finished-in`
+    table) nor planned by an artifact above."""
     seen: set[str] = set()
     plan.store_checked = finished is not None
     finished = finished or set()
@@ -188,6 +197,8 @@ def pack(plan: Plan, finished: set[str] | None, pack: bool) -> None:
                 h = identity.member_hash(t.cfg, s)
                 if h in finished:
                     it.finished += 1
+                elif h in in_table:
+                    it.in_table += 1
                 elif h in seen:
                     it.shared += 1
                 else:

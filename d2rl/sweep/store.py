@@ -13,6 +13,8 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+from d2rl.config import ConfigError
+
 Runs = dict[str, list[tuple[str, str, dict]]]
 """config_hash → [(run id, status, tags)] of the active runs of one experiment."""
 
@@ -51,6 +53,24 @@ def runs_by_hash(uri: str, experiment: str, create: bool = False) -> Runs | None
 
 def finished(runs: Runs | None) -> set[str] | None:
     return None if runs is None else {h for h, rs in runs.items() if any(st == "FINISHED" for _, st, _ in rs)}
+
+
+def finished_in_table(path: str | Path) -> set[str]:
+    """config_hash of the FINISHED runs in a tidy runs.csv that `d2rl-plot` wrote (`--finished-in`): evidence
+    kept in the repository counts as done when the store it came from is gone (a fresh machine), so a sweep
+    runs only what the table lacks. Same hash, same computation (`identity.member_hash`)."""
+    import csv
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"--finished-in {str(path)!r}: no such file (a runs.csv written by d2rl-plot)")
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        absent = [c for c in ("config_hash", "status") if c not in (reader.fieldnames or [])]
+        if absent:
+            raise ConfigError(f"--finished-in {str(path)!r} lacks column(s) {', '.join(absent)}: not a runs.csv "
+                              "written by d2rl-plot")
+        return {r["config_hash"] for r in reader if r["status"] == "FINISHED" and r["config_hash"]}
 
 
 def running(runs: Runs | None, hashes: set[str]) -> list[str]:

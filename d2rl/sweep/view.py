@@ -51,6 +51,8 @@ def print_plan(plan: Plan, out=sys.stdout, detail: bool = True) -> None:
             for m in unavailable_lines(it.unavailable):
                 print(f"    - {m}", file=out)
         status = f"MLflow: {it.finished} finished" if plan.store_checked else "MLflow: no store yet"
+        if plan.finished_in is not None:
+            status += f", {it.in_table} finished in {plan.finished_in}"
         print(f"  to run: {len(it.units)} trials, {todo_runs} runs; {status}"
               + (f", {it.shared} shared with an artifact above" if it.shared else "")
               + f"; ~{est['cpu_s'] / 3600:.2f} CPU-hours", file=out)
