@@ -42,6 +42,21 @@ profiles:
     eval_every: 500
     eval_episodes: 10
     start_steps: null          # the algorithm's value (0: random_eps explores from the start, as baselines)
+  evidence:
+    note: >-
+      Issue 13's evidence budget for claim 9, Fetch Reach only, and why: HER needs about 1M+ steps with one
+      worker on Push, PickAndPlace and Slide (wave2-agents-envs.md), hours per seed on these 2 cores, while
+      on Reach the quick profile learnt (3 seeds, 4,000 steps, 4.5 min for both variants at width 256). Here
+      5 packed seeds, 5,000 steps (100 episodes; 2,000 updates per run), HER's width 256, 10 evaluation points
+      of 10 episodes. It decides claim 9 for the one task 2 cores afford, early (sample efficiency), not the
+      paper's harder tasks; a ceiling (both variants at 100% success) reads as inconclusive.
+    envs: [fetch:FetchReach-v4]
+    steps: 5000
+    seeds: [0, 1, 2, 3, 4]
+    width: 256
+    eval_every: 500
+    eval_episodes: 10
+    start_steps: null
   smoke:
     note: "plumbing check only"
     steps: 600
