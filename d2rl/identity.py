@@ -17,6 +17,7 @@ This module sits above config, agents, envs and nets (it imports them; none of t
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from functools import lru_cache
@@ -39,7 +40,23 @@ def _declared(cfg: RunConfig) -> dict[str, Any]:
     d.pop("seeds")
     if cfg.obs != "pixels":
         d.pop("render_quality", None)  # nothing renders: state runs that differ only here compute the same
+    for name, default in _later_defaults(cfg.algo).items():  # declared at its default: as if not declared
+        if name in d["hp"] and d["hp"][name] == default:
+            del d["hp"][name]
     return d
+
+
+def _later_defaults(algo: str) -> dict[str, Any]:
+    """{name: default} of the hyperparameters `algo`'s params class lists in `LATER_FIELDS` ({} if not built)."""
+    try:
+        return _later_defaults_of(agents.hp_class(algo))
+    except (ConfigError, ImportError):
+        return {}
+
+
+def _later_defaults_of(params: type) -> dict[str, Any]:
+    later = getattr(params, "LATER_FIELDS", ())
+    return {f.name: f.default for f in dataclasses.fields(params) if f.name in later}
 
 
 @lru_cache(maxsize=4096)
@@ -49,7 +66,7 @@ def _resolved(declared_json: str) -> str:
     # A part that is not built yet (an algorithm, an architecture, an environment family) has no defaults to
     # resolve: it is keyed by its name alone, and no run of it can exist until it is built (which changes the key).
     try:
-        resolved["hp"] = agents.hp_class(cfg.algo).resolve(cfg.hp_dict).to_dict()
+        resolved["hp"] = hp_identity(agents.hp_class(cfg.algo).resolve(cfg.hp_dict))
     except ConfigError:
         resolved["hp"] = {"unbuilt": cfg.algo}
     resolved["nets"] = {role: [arch, nets.ARCHS[arch].version if arch in nets.ARCHS else "unbuilt"]
@@ -59,6 +76,18 @@ def _resolved(declared_json: str) -> str:
     except ConfigError:
         resolved["env"] = {"unbuilt": cfg.env}
     return json.dumps(resolved, sort_keys=True, default=str)
+
+
+def hp_identity(hp: Any) -> dict[str, Any]:
+    """The resolved hyperparameters as the identity hashes them: every field, except those the params class lists in
+    `LATER_FIELDS` (added after runs were logged) while they hold their default, so that adding a field whose
+    default computes what the code computed before leaves every logged run's config_hash as it was (`_declared`
+    drops such a field declared at its default, too)."""
+    out = hp.to_dict()
+    for name, default in _later_defaults_of(type(hp)).items():
+        if out.get(name, default) == default:
+            out.pop(name, None)
+    return out
 
 
 def env_settings(cfg: RunConfig) -> dict[str, Any]:

@@ -476,20 +476,24 @@ def update_obs_norms(norms: list[RunningObsNorm], obs: Tensor) -> None:
 
 # ---- parameter counts ----------------------------------------------------------------------------------------
 def trunk_params(arch: str, depth: int, width: int, in_dim: int, out_dim: int) -> int:
-    """Trainable parameters of one trunk (one member), head included, counted on the built module."""
-    with torch.random.fork_rng(devices=[]):
+    """Trainable parameters of one trunk (one member), head included, counted on the module as built on torch's
+    meta device (shapes without storage: any width is cheap, and no random stream is drawn)."""
+    with torch.random.fork_rng(devices=[]), torch.device("meta"):
         return param_count(make_net(arch, in_dim, out_dim, depth, width))
 
 
-def sac_params(arch: str, depth: int, width: int, obs_dim: int, act_dim: int) -> dict[str, int]:
-    """SAC's trainable trunk parameters per seed: policy (mean and log-std head) and twin Q (target excluded)."""
+def sac_params(arch: str, depth: int, width: int, obs_dim: int, act_dim: int,
+               q_arch: str | None = None, q_depth: int | None = None, q_width: int | None = None) -> dict[str, int]:
+    """SAC's trainable trunk parameters per seed: policy (mean and log-std head) and twin Q (target excluded).
+    The Q trunk is the policy's unless `q_arch`, `q_depth` or `q_width` says otherwise (BroNet: 1 / 2 blocks)."""
     policy = trunk_params(arch, depth, width, obs_dim, 2 * act_dim)
-    q = 2 * trunk_params(arch, depth, width, obs_dim + act_dim, 1)
+    q = 2 * trunk_params(q_arch or arch, q_depth or depth, q_width or width, obs_dim + act_dim, 1)
     return {"policy": policy, "q": q, "total": policy + q}
 
 
 def _main(argv: list[str] | None = None) -> int:
-    """``python -m d2rl.nets --params --obs 17 --act 6 --width 64,128 mlp:2 d2rl:4 resnet:4 simba:1 bronet:1``."""
+    """``python -m d2rl.nets --params --obs 17 --act 6 --width 64,128 mlp:2 d2rl:4 resnet:4 simba:1 bronet:1/bronet:2``
+    (``policy/q`` where the two trunks differ)."""
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m d2rl.nets", description="SAC parameter counts per architecture")
@@ -497,7 +501,8 @@ def _main(argv: list[str] | None = None) -> int:
     ap.add_argument("--obs", type=int, required=True, help="observation size (HalfCheetah-v5: 17)")
     ap.add_argument("--act", type=int, required=True, help="action size (HalfCheetah-v5: 6)")
     ap.add_argument("--width", required=True, help="hidden widths, comma-separated: 64,128")
-    ap.add_argument("archs", nargs="+", help=f"arch:depth, arch one of {', '.join(sorted(ARCHS))}")
+    ap.add_argument("archs", nargs="+", help=f"arch:depth, or policy/q as arch:depth/arch:depth; arch one of "
+                                             f"{', '.join(sorted(ARCHS))}")
     a = ap.parse_args(argv)
     if not a.params:
         ap.error("nothing to do: pass --params")
@@ -509,16 +514,22 @@ def _main(argv: list[str] | None = None) -> int:
         ap.error(f"bad --width {a.width!r}; widths must be >= 1")
     rows = []
     for spec in a.archs:
-        arch, _, depth = spec.partition(":")
-        if arch not in ARCHS or not depth.isdigit() or int(depth) < 1:
-            ap.error(f"bad arch:depth {spec!r}; arch one of {', '.join(sorted(ARCHS))}, depth an integer >= 1")
-        rows.append((arch, int(depth)))
+        trunks = []
+        for part in spec.split("/"):
+            arch, _, depth = part.partition(":")
+            if arch not in ARCHS or not depth.isdigit() or int(depth) < 1 or spec.count("/") > 1:
+                ap.error(f"bad arch:depth {spec!r}; arch:depth or policy/q as arch:depth/arch:depth, arch one of "
+                         f"{', '.join(sorted(ARCHS))}, depth an integer >= 1")
+            trunks.append((arch, int(depth)))
+        rows.append((trunks[0], trunks[-1]))
     print(f"SAC trunk parameters per seed, obs {a.obs}, act {a.act} (policy + twin Q; targets excluded)")
-    print(f"{'arch':<8}{'depth':>6}{'width':>7}{'policy':>10}{'twin Q':>10}{'total':>10}")
+    print(f"{'arch':<14}{'depth':>6}{'width':>7}{'policy':>10}{'twin Q':>10}{'total':>10}")
     for width in widths:
-        for arch, depth in rows:
-            c = sac_params(arch, depth, width, a.obs, a.act)
-            print(f"{arch:<8}{depth:>6}{width:>7}{c['policy']:>10}{c['q']:>10}{c['total']:>10}")
+        for (arch, depth), (q_arch, q_depth) in rows:
+            c = sac_params(arch, depth, width, a.obs, a.act, q_arch, q_depth)
+            name, depths = (arch, f"{depth}") if (arch, depth) == (q_arch, q_depth) else \
+                (f"{arch}/{q_arch}", f"{depth}/{q_depth}")
+            print(f"{name:<14}{depths:>6}{width:>7}{c['policy']:>10}{c['q']:>10}{c['total']:>10}")
     return 0
 
 

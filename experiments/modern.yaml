@@ -1,11 +1,15 @@
 # Beyond the paper (issue 18): SAC with the paper's trunks beside SimBa (Lee et al. 2024) and BroNet
-# (Nauman et al. 2024), same agent, same budget, same statistics. Parameter counts per seed (policy + twin
-# Q, HalfCheetah-v5 obs 17 act 6; `python -m d2rl.nets --params --obs 17 --act 6 --width 64 mlp:2 ...`):
-#   width 64 (evidence):  MLP-2 17,614   D2RL-4 54,670   ResNet-4 42,574   SimBa 105,166   BroNet 48,398
-#   width 256 (paper):    MLP-2 217,870  D2RL-4 661,006  ResNet-4 612,622  SimBa 1,600,270 BroNet 685,070
-# ResNet-4 and BroNet (1-block policy, 2-block Q, as published) are matched to 0.78-1.04x of
-# D2RL-4; SimBa's smallest network (1 block each, 4x-wide inner layer) has 1.9-2.4x, and MLP-2 is the paper's
-# baseline at 0.3x: matching those two needs a per-variant width, which the schema does not have (notes).
+# (Nauman et al. 2024), same agent, same budget, same statistics. Trunk parameters per seed (policy + twin Q,
+# targets excluded; HalfCheetah-v5 obs 17 act 6), as `python -m d2rl.experiments sizes modern --profile <p>`
+# (and `d2rl-sweep reproduce --dry-run`) print them:
+#   evidence (width 64; MLP-2 and SimBa solved to D2RL-4's count, match_params):
+#     MLP-2 width 122: 54,792 (+0.22%)   D2RL-4 width 64: 54,670   ResNet-4 width 64: 42,574
+#     SimBa width 46: 55,720 (+1.92%)    BroNet width 64 (1-block policy, 2-block Q): 48,398
+#   paper (width 256; SimBa and BroNet at their PUBLISHED widths, variant_widths):
+#     MLP-2 217,870   D2RL-4 661,006   ResNet-4 612,622
+#     SimBa policy 128 / Q 512 (1 block each): 4,365,198   BroNet policy 256 / Q 512: 2,277,902
+# ResNet-4 and BroNet keep the profile's width in every profile (0.78x and 0.89x of D2RL-4's count at width 64),
+# so their committed evidence runs (results/evidence/modern) are reused as they are.
 name: modern
 kind: figure
 title: "SAC on HalfCheetah: MLP-2, D2RL-4, ResNet-4, SimBa, BroNet"
@@ -34,20 +38,36 @@ hyperparameters:
   - algo: sac
     source: "not in the paper: Haarnoja et al. 2018 as in pranz24/pytorch-soft-actor-critic (every variant)"
     values: {tau: 0.005, target_entropy_scale: 1.0, buffer_size: 1000000, start_steps: 10000, updates_per_step: 1}
+  - algo: sac
+    variants: [SimBa]
+    profiles: [paper]
+    source: "PUBLISHED SimBa SAC recipe, not D2RL's (paper profile, SimBa only): SonyResearch/simba configs/agent/sac_simba.yaml (AdamW, weight decay 1e-2 on actor and critic, lr 1e-4, initial temperature 0.01, target entropy -|A|/2), configs/base.yaml (2 updates per interaction step), configs/buffer/numpy_uniform.yaml (5,000 samples before training)"
+    values: {optimizer: adamw, weight_decay: 1.0e-2, lr_policy: 1.0e-4, lr_q: 1.0e-4, init_alpha: 0.01, target_entropy_scale: 0.5, updates_per_step: 2, start_steps: 5000}
+    note: "as D2RL's already: batch 256, temperature lr 1e-4, tau 0.005, replay 1e6"
+  - algo: sac
+    variants: [BroNet]
+    profiles: [paper]
+    source: "PUBLISHED BRO recipe, not D2RL's (paper profile, BroNet only): naumix/BiggerRegularizedOptimistic jaxrl/bro/bro_learner.py (optax.adamw for actor and critic at optax's default weight decay 1e-4, temperature Adam lr 3e-4, target entropy -|A|/2), configs/bro_default.py (initial temperature 1.0), train_parallel.py (batch 128, 2,500 steps before training)"
+    values: {optimizer: adamw, weight_decay: 1.0e-4, lr_alpha: 3.0e-4, init_alpha: 1.0, target_entropy_scale: 0.5, batch_size: 128, start_steps: 2500}
+    note: "as D2RL's already: actor and critic lr 3e-4, discount 0.99, tau 0.005, replay 1e6"
 profiles:
   paper:
-    note: "one SAC recipe (D2RL's) for every trunk: the published SimBa/BroNet settings are in notes, not applied"
+    note: "D2RL's SAC and width 256 for MLP-2, D2RL-4 and ResNet-4; SimBa and BroNet with their PUBLISHED widths (variant_widths) and SAC settings (the hyperparameter groups marked PUBLISHED), so not at matched counts"
     steps: 1000000
     seeds: [0, 1, 2, 3, 4]
-    width: 256                 # D2RL's Gym width; SimBa publishes actor 128 / critic 512, BroNet 256 / 512
+    width: 256                 # D2RL's Gym width, for MLP-2, D2RL-4 and ResNet-4
+    variant_widths:            # PUBLISHED, not D2RL's: SimBa's sac_simba.yaml and BRO's networks
+      SimBa:  {policy_width: 128, q_width: 512}
+      BroNet: {policy_width: 256, q_width: 512}
     eval_every: 10000
     eval_episodes: 10
     start_steps: null
   evidence:
-    note: "one task, 5 packed seeds, width 64, 16k steps: ~1 h by the cost model at --max-concurrent 1 (it prices simba/bronet as plain MLPs; bench/README.md has their measured cost)"
+    note: "one task, 5 packed seeds, width 64 with MLP-2 and SimBa solved to D2RL-4's parameter count, 16k steps: ~1.2 CPU-hours for all 25 runs by the cost model (--dry-run); D2RL-4's, ResNet-4's and BroNet's runs keep their identity, so a sweep over the store that has them runs only MLP-2 and SimBa"
     steps: 16000
     seeds: [0, 1, 2, 3, 4]
     width: 64
+    match_params: {to: D2RL-4, variants: [MLP-2, SimBa]}
     eval_every: 1600
     eval_episodes: 10
     start_steps: 4000
@@ -55,6 +75,7 @@ profiles:
     steps: 4000
     seeds: [0, 1]
     width: 32
+    match_params: {to: D2RL-4, variants: [MLP-2, SimBa]}
     eval_every: 1000
     eval_episodes: 3
     start_steps: 1000
@@ -62,13 +83,15 @@ profiles:
     steps: 600
     seeds: [0]
     width: 16
+    match_params: {to: D2RL-4, variants: [MLP-2, SimBa]}
     eval_every: 300
     eval_episodes: 2
     start_steps: 200
 notes:
   - "Architectures (d2rl/nets.py): SimBa = running observation normalisation, Dense, residual blocks x + Dense_W(ReLU(Dense_4W(LN(x)))), final LN, linear head (scale_rl); BroNet = ReLU(LN(Dense(x))), blocks x + LN(Dense(ReLU(LN(Dense(x))))), linear head (jaxrl BRO). Each keeps its paper's initialisation; MLP-2, D2RL-4 and ResNet-4 use SAC's init (Xavier, the D2RL authors')."
   - "Agent-level differences kept from our SAC for every variant: one policy head gives mean and log-std, the log-std clamped to [-5, 2] (SimBa and BRO: separate heads, tanh-rescaled to [-10, 2])."
-  - "Depths: SimBa 1 block for policy and Q (the published critic has 2, but 1 keeps it nearest the others' size); BroNet 1-block policy and 2-block Q, as published."
-  - "Not matched by the schema: a profile has one width for every variant (policy_width/q_width per profile, not per variant), so SimBa (1.9-2.4x D2RL-4's parameters) and MLP-2 (0.3x) are not at matched counts; a per-variant width (or width scale) in d2rl/experiments would allow it."
-  - "Published settings NOT applied (hyperparameters are per algorithm in this schema, and every variant is SAC): SimBa SAC: AdamW weight decay 1e-2, lr 1e-4, initial alpha 0.01, target entropy -|A|/2, actor 1 block of 128, critic 2 blocks of 512. BroNet (BRO): AdamW, lr 3e-4, critic width 512 / 2 blocks, actor 256 / 1 block, replay ratio 10 (2 in the fast variant), plus BRO's optimism and quantile critic. Our SAC has no AdamW option: adding one would change the identity of every logged SAC run."
-  - "Evidence budget: one task (HalfCheetah-v5, where our SAC at width 256 reaches 3646 +- 109 at 50k steps, results/evidence/fidelity-sb3), width 64, 16k steps (4k uniform-random), 10 evaluation points of 10 episodes; a statement about this budget only, early in learning."
+  - "Depths: SimBa 1 block for policy and Q in every profile (the published critic has 2, but a variant's depth is part of its declaration, and 1 keeps it nearest the others' size); BroNet 1-block policy and 2-block Q, as published."
+  - "Matched counts (evidence, quick, smoke): match_params solves MLP-2's and SimBa's width (one width for policy and Q) to D2RL-4's trunk parameters per seed at the profile's width, for the env's observation and action sizes (d2rl/experiments/sizing.py; within 5%, nearest integer width). ResNet-4 and BroNet keep the profile's width: at width 64 they have 0.78x and 0.89x of D2RL-4's count, stated in the header; their evidence runs (results/evidence/modern) keep their identity."
+  - "Published settings applied in the paper profile only, to SimBa and BroNet only (the groups marked PUBLISHED): AdamW with decoupled weight decay on every policy and Q parameter (optax.adamw without a mask, as both codes; none on the temperature), learning rates, initial temperature, target entropy -|A|/2, SimBa's 2 updates per step and 5k start, BRO's batch 128 and 2.5k start, and their widths (variant_widths)."
+  - "Published settings NOT applied (our SAC has no such part): BRO's replay ratio 10 (2 in BRO fast), which goes with its periodic full resets (bro_learner.py reset_list), its optimistic exploration policy and quantile critic, and its temperature Adam beta1 0.5; SimBa's discount heuristic (configs/base.yaml: 0.995 for 1000-step episodes; the repository publishes no MuJoCo env config to fix the episode length it assumes) and its critic's second block (see Depths)."
+  - "Evidence budget: one task (HalfCheetah-v5, where our SAC at width 256 reaches 3646 +- 109 at 50k steps, results/evidence/fidelity-sb3), width 64 (MLP-2 122, SimBa 46: matched), 16k steps (4k uniform-random), 10 evaluation points of 10 episodes, D2RL's SAC settings for every variant; a statement about this budget only, early in learning."

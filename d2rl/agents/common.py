@@ -1,7 +1,8 @@
-"""Pieces every actor-critic agent shares: packed actors, twin Q, per-member noise, Adam, Polyak, srank.
+"""Pieces every actor-critic agent shares: packed actors, twin Q, per-member noise, Adam(W), Polyak, srank.
 
 All tensors carry a leading member axis K (packed seeds). Members never mix: losses are sums of
-per-member losses and Adam is elementwise, so K packed members train exactly as K separate runs.
+per-member losses and Adam (and AdamW's decoupled decay) is elementwise, so K packed members train exactly as
+K separate runs.
 """
 
 from __future__ import annotations
@@ -117,6 +118,33 @@ def check_init(init: str) -> None:
 def adam(params, lr: float, betas: tuple[float, float] = (0.9, 0.999)) -> torch.optim.Adam:
     """The optimiser of every agent: torch's Adam with its fused kernel (CPU and CUDA, the supported devices)."""
     return torch.optim.Adam(params, lr=lr, betas=betas, fused=True)
+
+
+OPTIMIZERS = ("adam", "adamw")
+"""Optimisers an agent's ``optimizer`` hyperparameter may name: Adam (the paper's) or AdamW (Loshchilov & Hutter
+2019: decoupled weight decay, SimBa's and BRO's)."""
+
+
+def check_optimizer(name: str, weight_decay: float) -> None:
+    """``optimizer`` names one of `OPTIMIZERS`; ``weight_decay`` is a number >= 0, and > 0 only with AdamW."""
+    if name not in OPTIMIZERS:
+        raise ConfigError(f"unknown optimizer {name!r}; valid choices: {', '.join(OPTIMIZERS)}")
+    if isinstance(weight_decay, bool) or not isinstance(weight_decay, (int, float)) or not weight_decay >= 0:
+        raise ConfigError(f"weight_decay must be a number >= 0, got {weight_decay!r}")
+    if weight_decay and name != "adamw":
+        raise ConfigError(f"weight_decay {weight_decay!r} needs optimizer 'adamw' (decoupled decay); optimizer "
+                          f"{name!r} has none (torch's Adam would add an L2 term to the gradient instead)")
+
+
+def make_optimizer(params, name: str, lr: float, weight_decay: float = 0.0,
+                   betas: tuple[float, float] = (0.9, 0.999)) -> torch.optim.Optimizer:
+    """Adam (`adam`) or AdamW with decoupled weight decay, both fused. AdamW shrinks each parameter by
+    ``lr * weight_decay`` of itself, elementwise, before its Adam step (optax.adamw's rule): packed members stay
+    independent, as under Adam."""
+    check_optimizer(name, weight_decay)
+    if name == "adam":
+        return adam(params, lr, betas)
+    return torch.optim.AdamW(params, lr=lr, betas=betas, weight_decay=float(weight_decay), fused=True)
 
 
 @torch.no_grad()

@@ -9,11 +9,22 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from torch import Tensor
 
-from d2rl.agents.common import EnsembleQ, GaussianActor, MemberNoise, adam, check_init, polyak, trunk_sranks
+from d2rl.agents.common import (
+    EnsembleQ,
+    GaussianActor,
+    MemberNoise,
+    adam,
+    check_init,
+    check_optimizer,
+    make_optimizer,
+    polyak,
+    trunk_sranks,
+)
 from d2rl.config import HParams, RunConfig
 from d2rl.nets import seeded_members, set_precision
 
@@ -23,9 +34,9 @@ class SACParams(HParams):
     batch_size: int = 256
     """Minibatch size per member (paper table: 256)."""
     lr_policy: float = 3e-4
-    """Adam learning rate of the policy (paper table)."""
+    """Learning rate of the policy's optimiser (paper table: Adam 3e-4)."""
     lr_q: float = 3e-4
-    """Adam learning rate of the Q functions (paper table)."""
+    """Learning rate of the Q functions' optimiser (paper table: Adam 3e-4)."""
     lr_alpha: float = 1e-4
     """Adam learning rate of the temperature (paper table: 1e-4)."""
     gamma: float = 0.99
@@ -50,9 +61,22 @@ class SACParams(HParams):
     precision: str = "fp32"
     """Hidden-layer matmuls: `fp32` (the paper's), or `bf16` autocast (faster on AMX CPUs and GPUs; weights,
     heads, losses and Adam stay fp32). A compute choice of ours, not the paper's."""
+    optimizer: str = "adam"
+    """Optimiser of the policy and the twin Q, one of d2rl.agents.common.OPTIMIZERS: `adam` (the paper's table) or
+    `adamw` (SimBa's and BRO's published SAC: decoupled weight decay). The temperature always uses Adam."""
+    weight_decay: float = 0.0
+    """AdamW's decoupled weight decay (0: none, the only value `adam` allows). As in SimBa's and BRO's code
+    (optax.adamw, no mask) it decays every parameter of the policy and twin Q trunks and heads: weights, biases and
+    LayerNorm gains; never log-alpha (SimBa: temperature decay 0; BRO: Adam). SimBa 1e-2, BRO 1e-4 (optax's
+    default)."""
+
+    LATER_FIELDS: ClassVar[tuple[str, ...]] = ("optimizer", "weight_decay")
+    """Fields added after runs were logged: they enter a run's identity only when set away from their default
+    (d2rl.identity), so every run logged before them keeps its config_hash."""
 
     def __post_init__(self) -> None:
         check_init(self.init)
+        check_optimizer(self.optimizer, self.weight_decay)
 
 
 class SAC:
@@ -79,9 +103,10 @@ class SAC:
         self.target_entropy = -self.hp.target_entropy_scale * act_dim
         for net in (self.actor, self.q, self.q_target):  # targets too: they compute the TD target
             set_precision(net, self.hp.precision)
-        self.pi_opt = adam(self.actor.parameters(), self.hp.lr_policy)
-        self.q_opt = adam(self.q.parameters(), self.hp.lr_q)
-        self.alpha_opt = adam([self.log_alpha], self.hp.lr_alpha)
+        hp = self.hp
+        self.pi_opt = make_optimizer(self.actor.parameters(), hp.optimizer, hp.lr_policy, hp.weight_decay)
+        self.q_opt = make_optimizer(self.q.parameters(), hp.optimizer, hp.lr_q, hp.weight_decay)
+        self.alpha_opt = adam([self.log_alpha], hp.lr_alpha)  # no decay on the temperature (SimBa, BRO)
         self.noise = MemberNoise(self.seeds)
 
     @torch.no_grad()

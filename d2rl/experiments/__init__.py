@@ -28,8 +28,10 @@ File format (top-level keys; * = required):
   panels ([{title, env, variants: [labels], unavailable: <reason>}]; when given, only these env x variant pairs
   run; a panel with `unavailable` is left out of every sweep, its reason shown in the plan and drawn in the
   figure, as is a trial whose algorithm or env family is not built: the artifact's other trials still run),
-  hyperparameters ([{algo, source, values: {name: value}, envs: [specs], note}]: general groups of one
-  algorithm may not set a name twice; a group with `envs` overrides the general ones on those envs),
+  hyperparameters ([{algo, source, values: {name: value}, envs: [specs], variants: [labels], profiles: [names],
+  note}]: a group applies where each filter it has (envs, variants, profiles) names the trial's; groups apply in
+  order of how many filters they have, the most specific last; two groups with as many filters that can meet may
+  not set one name),
   paper_values ({block: {env: {variant: {mean, sd, bold} | number}}}, block = score step or network;
   needs paper_source), paper_source, reuses, notes (list of strings: every choice the paper leaves open),
   profiles* (paper, quick, smoke required, evidence optional; unless reuses) with keys steps*, seeds*,
@@ -37,11 +39,14 @@ File format (top-level keys; * = required):
   q_width, eval_every*, eval_episodes*, start_steps (null: the algorithm's value), score_steps
   (multiples of eval_every; default [steps]), hp ({name: value} for every algorithm, {algo: {...}} for
   one; the most specific wins), env_steps ({env: steps}), render_quality (fast | paper; default paper in
-  the paper profile, fast elsewhere), note.
-A run's `cfg.hp` = general groups → env groups → profile start_steps → profile hp → profile hp.<algo>.
+  the paper profile, fast elsewhere), match_params ({to: label, variants: [labels]}: those variants' width
+  solved to `to`'s parameter count), variant_widths ({label: {width} | {policy_width, q_width}}), note.
+A run's `cfg.hp` = general groups → groups with one filter → two → three → profile start_steps → profile hp →
+profile hp.<algo>; its widths = variant_widths, else solved (match_params), else the profile's.
 
-One job per module: `checks` (strict value readers), `profiles` (budgets), `parse` (a file → Artifact),
-`artifact` (the declared objects and the grid of trials); this module finds and loads the files.
+One job per module: `checks` (strict value readers), `profiles` (budgets), `sizing` (per-variant widths and
+parameter counts), `parse` (a file → Artifact), `artifact` (the declared objects and the grid of trials); this
+module finds and loads the files, `python -m d2rl.experiments sizes <artifact> --profile <p>` prints the sizes.
 """
 
 from __future__ import annotations

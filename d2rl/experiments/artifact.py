@@ -19,6 +19,7 @@ from typing import Any
 from d2rl.config import ConfigError, RunConfig
 from d2rl.experiments.checks import check_seeds
 from d2rl.experiments.profiles import Profile
+from d2rl.experiments.sizing import Size, size
 
 
 @dataclass(frozen=True)
@@ -36,13 +37,27 @@ class Variant:
 
 @dataclass(frozen=True)
 class HPGroup:
-    """Hyperparameter values of one algorithm from one source (optionally only for some envs)."""
+    """Hyperparameter values of one algorithm from one source, optionally only for some envs, variants (labels)
+    or profiles: a group applies where each filter it has names the trial's env, variant and profile."""
 
     algo: str
     source: str
     values: dict
     envs: tuple[str, ...] = ()
     note: str = ""
+    variants: tuple[str, ...] = ()
+    profiles: tuple[str, ...] = ()
+
+    @property
+    def rank(self) -> int:
+        """How many filters it has: groups apply in rank order (0, the general ones, first), so the most specific
+        value holds; groups of one rank that can meet may not set one name twice (d2rl.experiments.parse)."""
+        return sum(bool(f) for f in (self.envs, self.variants, self.profiles))
+
+    def applies(self, algo: str, env: str, variant: str | None, profile: str | None) -> bool:
+        return (self.algo == algo and (not self.envs or env in self.envs)
+                and (not self.variants or variant in self.variants)
+                and (not self.profiles or profile in self.profiles))
 
 
 @dataclass(frozen=True)
@@ -53,6 +68,8 @@ class Trial:
     variant: Variant
     env: str
     tags: dict
+    size: Size | None = None
+    """Its widths and where they come from (a profile's per-variant widths: d2rl.experiments.sizing)."""
 
     @property
     def label(self) -> str:
@@ -87,6 +104,8 @@ class Artifact:
     notes: list[str] = field(default_factory=list)
     path: Path | None = None
     reused: Artifact | None = field(default=None, repr=False)
+    declared_variants: list[Variant] = field(default_factory=list, repr=False)
+    """Every declared variant, also those `for_profile` leaves out (a kept variant may be sized to one of them)."""
 
     # ---- lookups -------------------------------------------------------------------------------
     def variant(self, label: str) -> Variant:
@@ -134,7 +153,8 @@ class Artifact:
         reused = self.reused.for_profile(name) if self.reused is not None else None
         return replace(self, envs=envs, variants=[v for v in self.variants if v.label in labels],
                        comparisons=comps, baseline=base, treatment=treat,
-                       panels=[p for p in panels if p["variants"]], reused=reused)
+                       panels=[p for p in panels if p["variants"]], reused=reused,
+                       declared_variants=self.declared_variants or self.variants)
 
     def grid(self) -> list[tuple[str, Variant]]:
         """(env, variant) pairs in display order: env-major, variants in declaration order."""
@@ -142,18 +162,24 @@ class Artifact:
             return [(p["env"], self.variant(lab)) for p in self.panels for lab in p["variants"]]
         return [(env, v) for env in self.envs for v in self.variants]
 
-    def hp_for(self, algo: str, env: str, profile: Profile | None = None) -> dict[str, Any]:
-        """File values (general groups, then env-specific groups), then the profile's overrides."""
+    def hp_for(self, algo: str, env: str, profile: Profile | None = None, variant: str | None = None
+               ) -> dict[str, Any]:
+        """File values (the general groups, then those with one filter (env, variant or profile), then two...),
+        then the profile's overrides."""
         out: dict[str, Any] = {}
-        for g in self.hyperparameters:
-            if g.algo == algo and not g.envs:
-                out.update(g.values)
-        for g in self.hyperparameters:
-            if g.algo == algo and env in g.envs:
-                out.update(g.values)
+        name = profile.name if profile is not None else None
+        for g in sorted((g for g in self.hyperparameters if g.applies(algo, env, variant, name)), key=lambda g: g.rank):
+            out.update(g.values)
         if profile is not None:
             out.update(profile.hp_for(algo))
         return out
+
+    def declared_variant(self, label: str) -> Variant:
+        """A declared variant by label, also one this profile's view leaves out."""
+        for v in self.declared_variants or self.variants:
+            if v.label == label:
+                return v
+        return self.variant(label)
 
     # ---- the grid --------------------------------------------------------------------------------
     def trials(self, profile_name: str, seeds=None) -> list[Trial]:
@@ -164,16 +190,20 @@ class Artifact:
         prof = self.profile(profile_name)
         use_seeds = tuple(prof.seeds if seeds is None else check_seeds(list(seeds), f"{self.name}: seeds"))
         out = []
+        where = f"{self.path or self.name}: profiles.{prof.name}"
         for env, v in self.grid():
+            hp = self.hp_for(v.algo, env, prof, v.label)
+            sz = size(prof.sizing, (prof.policy_width, prof.q_width), v, env, self.declared_variant,
+                      lambda u, env=env: self.hp_for(u.algo, env, prof, u.label), where)
             cfg = RunConfig(
                 algo=v.algo, env=env, obs=v.obs,
-                policy_arch=v.policy_arch, policy_depth=v.policy_depth, policy_width=prof.policy_width,
-                q_arch=v.q_arch, q_depth=v.q_depth, q_width=prof.q_width,
+                policy_arch=v.policy_arch, policy_depth=v.policy_depth, policy_width=sz.policy_width,
+                q_arch=v.q_arch, q_depth=v.q_depth, q_width=sz.q_width,
                 seeds=use_seeds, steps=prof.steps_for(env), eval_every=prof.eval_every,
                 eval_episodes=prof.eval_episodes, render_quality=prof.render_quality,
-            ).replace(hp=self.hp_for(v.algo, env, prof))
+            ).replace(hp=hp)
             tags = {"artifact": self.name, "profile": prof.name, "variant": v.label}
-            out.append(Trial(cfg=cfg, variant=v, env=env, tags=tags))
+            out.append(Trial(cfg=cfg, variant=v, env=env, tags=tags, size=sz))
         return out
 
     def member_hashes(self, profile_name: str, seeds=None) -> dict[str, tuple[str, str, int]]:

@@ -90,11 +90,19 @@ def hp_values(d: Any, where: str) -> dict:
     for k, v in d.items():
         if not isinstance(k, str):
             raise fail(where, f"hyperparameter names must be strings, got {k!r}")
-        if isinstance(v, str):
+        if isinstance(v, str) and _numeric(v):
             raise fail(
                 f"{where}.{k}",
-                f"expected a number or boolean, got the string {v!r} (YAML reads 3e-4 as a string: write 3.0e-4)",
+                f"expected a number, got the string {v!r} (YAML reads 3e-4 as a string: write 3.0e-4)",
             )
-        if not isinstance(v, (int, float, bool)):
-            raise fail(f"{where}.{k}", f"expected a number or boolean, got {v!r}")
+        if not isinstance(v, (int, float, bool, str)):  # a name (optimizer: adamw) is checked by the algorithm
+            raise fail(f"{where}.{k}", f"expected a number, boolean or name, got {v!r}")
     return dict(d)
+
+
+def _numeric(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True

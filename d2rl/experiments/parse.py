@@ -32,7 +32,7 @@ _TOP_KEYS_OPTIONAL = (
     "notes",
 )
 _VARIANT_KEYS = ("label", "algo", "obs", "policy_arch", "policy_depth", "q_arch", "q_depth")
-_HP_GROUP_KEYS = ("algo", "source", "values", "envs", "note")
+_HP_GROUP_KEYS = ("algo", "source", "values", "envs", "variants", "profiles", "note")
 _PANEL_KEYS = ("title", "env", "variants")
 _PANEL_KEYS_OPTIONAL = ("unavailable", "metric")
 
@@ -78,28 +78,52 @@ def parse_paper_values(pv: Any, where: str, envs: list[str], labels: list[str]) 
     return pv
 
 
-def parse_hp_groups(raw: Any, where: str, algos: set[str], envs: set[str]) -> list[HPGroup]:
-    groups = []
-    general: dict[tuple[str, str], str] = {}
+def _filter(g: dict, key: str, gw: str, valid: set[str], what: str) -> tuple[str, ...]:
+    """A group's `envs`, `variants` or `profiles` filter: names from `valid`, each once."""
+    raw = read_list(g.get(key, []), f"{gw}.{key}", False)
+    names = tuple(read_str(x, f"{gw}.{key}[{j}]") for j, x in enumerate(raw))
+    for x in names:
+        if x not in valid:
+            raise fail(f"{gw}.{key}", f"{x!r} is not one of this artifact's {what}: {', '.join(sorted(valid))}")
+    if len(set(names)) != len(names):
+        raise fail(f"{gw}.{key}", f"duplicate {what} in {list(names)}")
+    return names
+
+
+def _can_meet(a: HPGroup, b: HPGroup) -> bool:
+    """Some (env, variant, profile) gets both groups: each filter is absent from one or shares a name."""
+    return a.algo == b.algo and all(not x or not y or set(x) & set(y) for x, y in
+                                    ((a.envs, b.envs), (a.variants, b.variants), (a.profiles, b.profiles)))
+
+
+def parse_hp_groups(raw: Any, where: str, algos: set[str], envs: set[str], labels: set[str] | None = None,
+                    profiles: set[str] | None = None) -> list[HPGroup]:
+    """The `hyperparameters:` list. Two groups of one rank (number of filters) that can apply to one trial may not
+    set one name: which one holds would depend on their order in the file."""
+    groups: list[tuple[HPGroup, str]] = []
     for i, g in enumerate(read_list(raw, where, nonempty=False)):
         gw = f"{where}[{i}]"
         g = check_keys(g, gw, _HP_GROUP_KEYS, ("algo", "source", "values"))
         algo = read_str(g["algo"], f"{gw}.algo")
         if algo not in algos:
             raise fail(f"{gw}.algo", f"{algo!r} is no variant's algo; variants use: {', '.join(sorted(algos))}")
-        g_envs = tuple(check_env(e, f"{gw}.envs[{j}]") for j, e in enumerate(read_list(g.get("envs", []), gw, False)))
-        for e in g_envs:
-            if e not in envs:
-                raise fail(f"{gw}.envs", f"{e!r} is not one of this artifact's envs: {', '.join(sorted(envs))}")
-        values = hp_values(g["values"], f"{gw}.values")
-        if not g_envs:  # two general sources for one value would hide which one holds
-            for k in values:
-                if (algo, k) in general:
-                    raise fail(f"{gw}.values.{k}", f"{k} for {algo} is already set by group {general[algo, k]}")
-                general[algo, k] = gw
-        groups.append(HPGroup(algo=algo, source=read_str(g["source"], f"{gw}.source"), values=values, envs=g_envs,
-                              note=str(g.get("note", ""))))
-    return groups
+        for j, e in enumerate(read_list(g.get("envs", []), f"{gw}.envs", False)):
+            check_env(e, f"{gw}.envs[{j}]")
+        group = HPGroup(algo=algo, source=read_str(g["source"], f"{gw}.source"),
+                        values=hp_values(g["values"], f"{gw}.values"), envs=_filter(g, "envs", gw, envs, "envs"),
+                        note=str(g.get("note", "")),
+                        variants=_filter(g, "variants", gw, labels if labels is not None else set(), "variants"),
+                        profiles=_filter(g, "profiles", gw, profiles if profiles is not None else set(),
+                                         "declared profiles"))
+        for other, ow in groups:
+            if other.rank == group.rank and _can_meet(group, other):
+                for k in group.values:
+                    if k in other.values:
+                        scope = "general" if not group.rank else "overlapping"
+                        raise fail(f"{gw}.values.{k}", f"{k} for {algo} is already set by {scope} group {ow} of the "
+                                                       "same specificity; narrow a filter or drop one")
+        groups.append((group, gw))
+    return [g for g, _ in groups]
 
 
 def load_file(path: str | Path, directory: str | Path | None = None, _stack: tuple[str, ...] = ()) -> Artifact:
@@ -170,7 +194,9 @@ def load_file(path: str | Path, directory: str | Path | None = None, _stack: tup
         raise fail(where, "paper_values need a paper_source saying where in the paper they are printed")
     notes = [str(n) for n in read_list(d.get("notes", []), f"{where}: notes", nonempty=False)]
     algos = {v.algo for v in variants}
-    hps = parse_hp_groups(d.get("hyperparameters", []), f"{where}: hyperparameters", algos, set(envs))
+    declared = set(d["profiles"]) if isinstance(d.get("profiles"), dict) else set()
+    hps = parse_hp_groups(d.get("hyperparameters", []), f"{where}: hyperparameters", algos, set(envs), set(labels),
+                          declared)
 
     reuses = d.get("reuses")
     reused = None
@@ -202,5 +228,5 @@ def load_file(path: str | Path, directory: str | Path | None = None, _stack: tup
         baseline=d["baseline"], treatment=d["treatment"], envs=envs, metric=metric, paper_values=paper_values,
         reuses=reuses, paper_source=str(d.get("paper_source", "")), metrics=metrics, comparisons=comparisons,
         panels=panels, hyperparameters=hps,
-        profiles=profiles, notes=notes, path=path, reused=reused,
+        profiles=profiles, notes=notes, path=path, reused=reused, declared_variants=list(variants),
     )

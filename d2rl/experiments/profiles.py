@@ -12,6 +12,7 @@ from typing import Any
 
 from d2rl.config import RENDER_QUALITIES, RunConfig
 from d2rl.experiments.checks import check_keys, check_seeds, fail, hp_values, read_int, read_list
+from d2rl.experiments.sizing import SIZING_KEYS, Sizing, parse_sizing
 
 REQUIRED_PROFILES = ("paper", "quick", "smoke")
 """Every artifact that trains declares these."""
@@ -21,7 +22,7 @@ PROFILES = REQUIRED_PROFILES + OPTIONAL_PROFILES
 """Every profile name a file may declare and `--profile` may ask for."""
 PROFILE_KEYS = (
     "steps", "seeds", "width", "policy_width", "q_width", "eval_every", "eval_episodes", "start_steps",
-    "score_steps", "hp", "env_steps", "render_quality", "envs", "variants", "note",
+    "score_steps", "hp", "env_steps", "render_quality", "envs", "variants", *SIZING_KEYS, "note",
 )
 PROFILE_REQUIRED = ("steps", "seeds", "eval_every", "eval_episodes")
 
@@ -57,6 +58,9 @@ class Profile:
     """The artifact's envs this profile runs, when a reduced budget affords only some ((): all of them)."""
     variants: tuple[str, ...] = ()
     """The variant labels this profile runs ((): all); Table 1's evidence leaves out CURL from pixels."""
+    sizing: Sizing = field(default_factory=Sizing)
+    """Per-variant widths: given (`variant_widths`) or solved to another variant's parameter count (`match_params`);
+    d2rl.experiments.sizing."""
     note: str = ""
 
     def steps_for(self, env: str) -> int:
@@ -143,4 +147,4 @@ def parse_profile(name: str, d: Any, where: str, algos: set[str], envs: set[str]
     return Profile(name=name, steps=steps, seeds=seeds, policy_width=pw, q_width=qw, eval_every=eval_every,
                    eval_episodes=eval_episodes, start_steps=start, score_steps=score, hp=dict(hp),
                    env_steps={k: int(v) for k, v in env_steps.items()}, render_quality=quality,
-                   envs=only, variants=kept, note=str(d.get("note", "")))
+                   envs=only, variants=kept, sizing=parse_sizing(d, where, labels), note=str(d.get("note", "")))

@@ -6,6 +6,7 @@ import math
 import sys
 import time
 
+from d2rl.experiments.sizing import size_lines
 from d2rl.sweep.cost import estimate
 from d2rl.sweep.plan import Plan, Unit
 
@@ -41,6 +42,11 @@ def print_plan(plan: Plan, out=sys.stdout, detail: bool = True) -> None:
         print(f"  grid: {len(a.envs)} env(s) x {len(a.variants)} variant(s) -> {len(it.trials)} cells{left_out}, "
               f"{it.runs} runs ({n_seeds} seeds each); {full['env_steps']:,.0f} env steps, "
               f"{full['updates']:,.0f} member-updates, ~{full['cpu_s'] / 3600:.2f} CPU-hours in all", file=out)
+        sized = size_lines(it.trials)
+        if sized:
+            print("  widths per variant (the profile's match_params / variant_widths):", file=out)
+            for line in sized:
+                print(f"    - {line}", file=out)
         if it.missing:
             print("  REFUSED, cannot run yet:", file=out)
             for m in it.missing:
