@@ -1,22 +1,25 @@
 # Beyond the paper (issue 18): SAC with the paper's trunks beside SimBa (Lee et al. 2024) and BroNet
 # (Nauman et al. 2024), same agent, same budget, same statistics. Trunk parameters per seed (policy + twin Q,
-# targets excluded; HalfCheetah-v5 obs 17 act 6), as `python -m d2rl.experiments sizes modern --profile <p>`
-# (and `d2rl-sweep reproduce --dry-run`) print them:
+# targets excluded), as `python -m d2rl.experiments sizes modern --profile <p>` (and `d2rl-sweep reproduce
+# --dry-run`) print them:
 #   evidence (width 64; MLP-2 and SimBa solved to D2RL-4's count, match_params):
-#     MLP-2 width 122: 54,792 (+0.22%)   D2RL-4 width 64: 54,670   ResNet-4 width 64: 42,574
-#     SimBa width 46: 55,720 (+1.92%)    BroNet width 64 (1-block policy, 2-block Q): 48,398
-#   paper (width 256; SimBa and BroNet at their PUBLISHED widths, variant_widths):
-#     MLP-2 217,870   D2RL-4 661,006   ResNet-4 612,622
-#     SimBa policy 128 / Q 512 (1 block each): 4,365,198   BroNet policy 256 / Q 512: 2,277,902
-# ResNet-4 and BroNet keep the profile's width in every profile (0.78x and 0.89x of D2RL-4's count at width 64),
-# so their committed evidence runs (results/evidence/modern) are reused as they are.
+#     HalfCheetah-v5 (obs 17, act 6): MLP-2 width 122: 54,792 (+0.22%)  D2RL-4: 54,670  ResNet-4: 42,574
+#                                     SimBa width 46: 55,720 (+1.92%)   BroNet (1-block policy, 2-block Q): 48,398
+#     Hopper-v5 (obs 11, act 3):      MLP-2 width 118: 48,034 (-0.21%)  D2RL-4: 48,136  ResNet-4: 40,648
+#                                     SimBa width 43: 47,695 (-0.92%)   BroNet: 46,472
+#   paper (width 256; SimBa and BroNet at their PUBLISHED widths, variant_widths), HalfCheetah / Hopper:
+#     MLP-2 217,870 / 210,184   D2RL-4 661,006 / 634,888   ResNet-4 612,622 / 604,936
+#     SimBa policy 128 / Q 512 (1 block each): 4,365,198 / 4,354,440   BroNet policy 256 / Q 512: 2,277,902 / 2,265,608
+# ResNet-4 and BroNet keep the profile's width in every profile (0.78-0.84x and 0.89-0.97x of D2RL-4's count at
+# width 64), so their committed HalfCheetah evidence runs (results/evidence/modern) are reused as they are.
 name: modern
 kind: figure
-title: "SAC on HalfCheetah: MLP-2, D2RL-4, ResNet-4, SimBa, BroNet"
+title: "SAC on HalfCheetah and Hopper: MLP-2, D2RL-4, ResNet-4, SimBa, BroNet"
 claims: [10]         # ours, beyond the paper: which architecture wins at this budget (analysis/claims.py)
 metric: eval/return
 envs:
   - gym:HalfCheetah-v5
+  - gym:Hopper-v5       # the second task: the one where MLP-2 leaves random behind within the evidence budget
 variants:
   - {label: MLP-2,    algo: sac, obs: states, policy_arch: mlp,    policy_depth: 2, q_arch: mlp,    q_depth: 2}
   - {label: D2RL-4,   algo: sac, obs: states, policy_arch: d2rl,   policy_depth: 4, q_arch: d2rl,   q_depth: 4}
@@ -63,7 +66,7 @@ profiles:
     eval_episodes: 10
     start_steps: null
   evidence:
-    note: "one task, 5 packed seeds, width 64 with MLP-2 and SimBa solved to D2RL-4's parameter count, 16k steps: ~1.2 CPU-hours for all 25 runs by the cost model (--dry-run); D2RL-4's, ResNet-4's and BroNet's runs keep their identity, so a sweep over the store that has them runs only MLP-2 and SimBa"
+    note: "two tasks, 5 packed seeds, width 64 with MLP-2 and SimBa solved to D2RL-4's parameter count, 16k steps: ~2.4 CPU-hours for all 50 runs by the cost model (--dry-run); on HalfCheetah D2RL-4's, ResNet-4's and BroNet's committed runs keep their identity (reused with --finished-in results/evidence/modern/runs.csv). Hopper is there because MLP-2 does not leave the random policy behind on HalfCheetah within 16k steps (57 against a bar of 288 at width 64), while SAC on Hopper does within 15k (Figure 3's evidence runs)"
     steps: 16000
     seeds: [0, 1, 2, 3, 4]
     width: 64
@@ -94,4 +97,4 @@ notes:
   - "Matched counts (evidence, quick, smoke): match_params solves MLP-2's and SimBa's width (one width for policy and Q) to D2RL-4's trunk parameters per seed at the profile's width, for the env's observation and action sizes (d2rl/experiments/sizing.py; within 5%, nearest integer width). ResNet-4 and BroNet keep the profile's width: at width 64 they have 0.78x and 0.89x of D2RL-4's count, stated in the header; their evidence runs (results/evidence/modern) keep their identity."
   - "Published settings applied in the paper profile only, to SimBa and BroNet only (the groups marked PUBLISHED): AdamW with decoupled weight decay on every policy and Q parameter (optax.adamw without a mask, as both codes; none on the temperature), learning rates, initial temperature, target entropy -|A|/2, SimBa's 2 updates per step and 5k start, BRO's batch 128 and 2.5k start, and their widths (variant_widths)."
   - "Published settings NOT applied (our SAC has no such part): BRO's replay ratio 10 (2 in BRO fast), which goes with its periodic full resets (bro_learner.py reset_list), its optimistic exploration policy and quantile critic, and its temperature Adam beta1 0.5; SimBa's discount heuristic (configs/base.yaml: 0.995 for 1000-step episodes; the repository publishes no MuJoCo env config to fix the episode length it assumes) and its critic's second block (see Depths)."
-  - "Evidence budget: one task (HalfCheetah-v5, where our SAC at width 256 reaches 3646 +- 109 at 50k steps, results/evidence/fidelity-sb3), width 64 (MLP-2 122, SimBa 46: matched), 16k steps (4k uniform-random), 10 evaluation points of 10 episodes, D2RL's SAC settings for every variant; a statement about this budget only, early in learning."
+  - "Evidence budget: two tasks (HalfCheetah-v5, where our SAC at width 256 reaches 3646 +- 109 at 50k steps, results/evidence/fidelity-sb3; Hopper-v5, where SAC learns soonest), width 64 (MLP-2 122/118, SimBa 46/43: matched), 16k steps (4k uniform-random), 10 evaluation points of 10 episodes, D2RL's SAC settings for every variant; a statement about this budget only, early in learning."

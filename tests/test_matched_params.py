@@ -65,18 +65,21 @@ def test_solved_width_is_the_nearest_count_within_tolerance(width, arch, depth):
 
 def test_modern_evidence_is_at_matched_counts_and_deterministic():
     art = E.load("modern")
-    trials = {t.variant.label: t for t in art.trials("evidence")}
-    d2rl = nets.sac_params("d2rl", 4, 64, 17, 6)["total"]
-    for label, (arch, depth, width) in {"MLP-2": ("mlp", 2, 122), "SimBa": ("simba", 1, 46)}.items():
-        cfg = trials[label].cfg
-        assert (cfg.policy_width, cfg.q_width) == (width, width)
-        n = nets.sac_params(arch, depth, width, 17, 6)["total"]
-        assert trials[label].size.params == n and abs(n - d2rl) / d2rl <= sizing.MATCH_TOLERANCE
-    for label in ("D2RL-4", "ResNet-4", "BroNet"):  # the profile's width: their committed runs are reused
-        assert (trials[label].cfg.policy_width, trials[label].cfg.q_width) == (64, 64)
-    again = {t.variant.label: (t.cfg.policy_width, identity.member_hash(t.cfg, 0)) for t in E.load("modern").trials(
-        "evidence")}
-    assert again == {lab: (t.cfg.policy_width, identity.member_hash(t.cfg, 0)) for lab, t in trials.items()}
+    trials = {(t.env, t.variant.label): t for t in art.trials("evidence")}
+    solved = {"gym:HalfCheetah-v5": ((17, 6), {"MLP-2": 122, "SimBa": 46}),
+              "gym:Hopper-v5": ((11, 3), {"MLP-2": 118, "SimBa": 43})}
+    for env, ((obs, act), widths) in solved.items():
+        d2rl = nets.sac_params("d2rl", 4, 64, obs, act)["total"]
+        for label, (arch, depth) in {"MLP-2": ("mlp", 2), "SimBa": ("simba", 1)}.items():
+            cfg = trials[env, label].cfg
+            assert (cfg.policy_width, cfg.q_width) == (widths[label], widths[label])
+            n = nets.sac_params(arch, depth, widths[label], obs, act)["total"]
+            assert trials[env, label].size.params == n and abs(n - d2rl) / d2rl <= sizing.MATCH_TOLERANCE
+        for label in ("D2RL-4", "ResNet-4", "BroNet"):  # the profile's width: their committed runs are reused
+            assert (trials[env, label].cfg.policy_width, trials[env, label].cfg.q_width) == (64, 64)
+    again = {(t.env, t.variant.label): (t.cfg.policy_width, identity.member_hash(t.cfg, 0))
+             for t in E.load("modern").trials("evidence")}
+    assert again == {k: (t.cfg.policy_width, identity.member_hash(t.cfg, 0)) for k, t in trials.items()}
 
 
 def test_paper_profile_has_the_published_widths():
