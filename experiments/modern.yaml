@@ -4,12 +4,13 @@
 # --dry-run`) print them:
 #   evidence (width 64; MLP-2 and SimBa solved to D2RL-4's count, match_params):
 #     HalfCheetah-v5 (obs 17, act 6): MLP-2 width 122: 54,792 (+0.22%)  D2RL-4: 54,670  ResNet-4: 42,574
-#                                     SimBa width 46: 55,720 (+1.92%)   BroNet (1-block policy, 2-block Q): 48,398
+#                                     SimBa width 35: 53,249 (-2.60%)   BroNet: 48,398
 #     Hopper-v5 (obs 11, act 3):      MLP-2 width 118: 48,034 (-0.21%)  D2RL-4: 48,136  ResNet-4: 40,648
-#                                     SimBa width 43: 47,695 (-0.92%)   BroNet: 46,472
+#                                     SimBa width 34: 49,342 (+2.51%)   BroNet: 46,472
 #   paper (width 256; SimBa and BroNet at their PUBLISHED widths, variant_widths), HalfCheetah / Hopper:
 #     MLP-2 217,870 / 210,184   D2RL-4 661,006 / 634,888   ResNet-4 612,622 / 604,936
-#     SimBa policy 128 / Q 512 (1 block each): 4,365,198 / 4,354,440   BroNet policy 256 / Q 512: 2,277,902 / 2,265,608
+#     SimBa policy 128 / Q 512: 8,566,670 / 8,555,912   BroNet policy 256 / Q 512: 2,277,902 / 2,265,608
+# SimBa and BroNet have their published depths: a 1-block policy and a 2-block Q, in every profile.
 # ResNet-4 and BroNet keep the profile's width in every profile (0.78-0.84x and 0.89-0.97x of D2RL-4's count at
 # width 64), so their committed HalfCheetah evidence runs (results/evidence/modern) are reused as they are.
 name: modern
@@ -24,7 +25,7 @@ variants:
   - {label: MLP-2,    algo: sac, obs: states, policy_arch: mlp,    policy_depth: 2, q_arch: mlp,    q_depth: 2}
   - {label: D2RL-4,   algo: sac, obs: states, policy_arch: d2rl,   policy_depth: 4, q_arch: d2rl,   q_depth: 4}
   - {label: ResNet-4, algo: sac, obs: states, policy_arch: resnet, policy_depth: 4, q_arch: resnet, q_depth: 4}
-  - {label: SimBa,    algo: sac, obs: states, policy_arch: simba,  policy_depth: 1, q_arch: simba,  q_depth: 1}
+  - {label: SimBa,    algo: sac, obs: states, policy_arch: simba,  policy_depth: 1, q_arch: simba,  q_depth: 2}
   - {label: BroNet,   algo: sac, obs: states, policy_arch: bronet, policy_depth: 1, q_arch: bronet, q_depth: 2}
 baseline: MLP-2
 treatment: D2RL-4
@@ -86,15 +87,15 @@ profiles:
     steps: 600
     seeds: [0]
     width: 16
-    match_params: {to: D2RL-4, variants: [MLP-2, SimBa]}
+    match_params: {to: D2RL-4, variants: [MLP-2]}   # SimBa at width 16 has no width within 5%: plumbing only
     eval_every: 300
     eval_episodes: 2
     start_steps: 200
 notes:
   - "Architectures (d2rl/nets.py): SimBa = running observation normalisation, Dense, residual blocks x + Dense_W(ReLU(Dense_4W(LN(x)))), final LN, linear head (scale_rl); BroNet = ReLU(LN(Dense(x))), blocks x + LN(Dense(ReLU(LN(Dense(x))))), linear head (jaxrl BRO). Each keeps its paper's initialisation; MLP-2, D2RL-4 and ResNet-4 use SAC's init (Xavier, the D2RL authors')."
   - "Agent-level differences kept from our SAC for every variant: one policy head gives mean and log-std, the log-std clamped to [-5, 2] (SimBa and BRO: separate heads, tanh-rescaled to [-10, 2])."
-  - "Depths: SimBa 1 block for policy and Q in every profile (the published critic has 2, but a variant's depth is part of its declaration, and 1 keeps it nearest the others' size); BroNet 1-block policy and 2-block Q, as published."
+  - "Depths, as published, in every profile: SimBa a 1-block policy and a 2-block Q (sac_simba.yaml), BroNet a 1-block policy and a 2-block Q (BRO's networks). A matched width is solved for these depths."
   - "Matched counts (evidence, quick, smoke): match_params solves MLP-2's and SimBa's width (one width for policy and Q) to D2RL-4's trunk parameters per seed at the profile's width, for the env's observation and action sizes (d2rl/experiments/sizing.py; within 5%, nearest integer width). ResNet-4 and BroNet keep the profile's width: at width 64 they have 0.78x and 0.89x of D2RL-4's count, stated in the header; their evidence runs (results/evidence/modern) keep their identity."
   - "Published settings applied in the paper profile only, to SimBa and BroNet only (the groups marked PUBLISHED): AdamW with decoupled weight decay on every policy and Q parameter (optax.adamw without a mask, as both codes; none on the temperature), learning rates, initial temperature, target entropy -|A|/2, SimBa's 2 updates per step and 5k start, BRO's batch 128 and 2.5k start, and their widths (variant_widths)."
-  - "Published settings NOT applied (our SAC has no such part): BRO's replay ratio 10 (2 in BRO fast), which goes with its periodic full resets (bro_learner.py reset_list), its optimistic exploration policy and quantile critic, and its temperature Adam beta1 0.5; SimBa's discount heuristic (configs/base.yaml: 0.995 for 1000-step episodes; the repository publishes no MuJoCo env config to fix the episode length it assumes) and its critic's second block (see Depths)."
-  - "Evidence budget: two tasks (HalfCheetah-v5, where our SAC at width 256 reaches 3646 +- 109 at 50k steps, results/evidence/fidelity-sb3; Hopper-v5, where SAC learns soonest), width 64 (MLP-2 122/118, SimBa 46/43: matched), 16k steps (4k uniform-random), 10 evaluation points of 10 episodes, D2RL's SAC settings for every variant; a statement about this budget only, early in learning."
+  - "Published settings NOT applied (our SAC has no such part): BRO's replay ratio 10 (2 in BRO fast), which goes with its periodic full resets (bro_learner.py reset_list), its optimistic exploration policy and quantile critic, and its temperature Adam beta1 0.5; SimBa's discount heuristic (configs/base.yaml: 0.995 for 1000-step episodes; the repository publishes no MuJoCo env config to fix the episode length it assumes)."
+  - "Evidence budget: two tasks (HalfCheetah-v5, where our SAC at width 256 reaches 3646 +- 109 at 50k steps, results/evidence/fidelity-sb3; Hopper-v5, where SAC learns soonest), width 64 (MLP-2 122/118, SimBa 35/34: matched), 16k steps (4k uniform-random), 10 evaluation points of 10 episodes, D2RL's SAC settings for every variant; a statement about this budget only, early in learning."

@@ -66,14 +66,14 @@ def test_solved_width_is_the_nearest_count_within_tolerance(width, arch, depth):
 def test_modern_evidence_is_at_matched_counts_and_deterministic():
     art = E.load("modern")
     trials = {(t.env, t.variant.label): t for t in art.trials("evidence")}
-    solved = {"gym:HalfCheetah-v5": ((17, 6), {"MLP-2": 122, "SimBa": 46}),
-              "gym:Hopper-v5": ((11, 3), {"MLP-2": 118, "SimBa": 43})}
+    solved = {"gym:HalfCheetah-v5": ((17, 6), {"MLP-2": 122, "SimBa": 35}),
+              "gym:Hopper-v5": ((11, 3), {"MLP-2": 118, "SimBa": 34})}
     for env, ((obs, act), widths) in solved.items():
         d2rl = nets.sac_params("d2rl", 4, 64, obs, act)["total"]
-        for label, (arch, depth) in {"MLP-2": ("mlp", 2), "SimBa": ("simba", 1)}.items():
+        for label, (arch, depth, q_depth) in {"MLP-2": ("mlp", 2, 2), "SimBa": ("simba", 1, 2)}.items():
             cfg = trials[env, label].cfg
             assert (cfg.policy_width, cfg.q_width) == (widths[label], widths[label])
-            n = nets.sac_params(arch, depth, widths[label], obs, act)["total"]
+            n = nets.sac_params(arch, depth, widths[label], obs, act, q_depth=q_depth)["total"]
             assert trials[env, label].size.params == n and abs(n - d2rl) / d2rl <= sizing.MATCH_TOLERANCE
         for label in ("D2RL-4", "ResNet-4", "BroNet"):  # the profile's width: their committed runs are reused
             assert (trials[env, label].cfg.policy_width, trials[env, label].cfg.q_width) == (64, 64)
@@ -104,7 +104,7 @@ def test_dry_run_and_the_sizes_command_print_the_widths(tmp_path, capsys):
     d2rl = nets.sac_params("d2rl", 4, 64, 17, 6)["total"]
     assert f"MLP-2 @ {CHEETAH}: width 122, {mlp:,} trunk parameters per seed, matched to D2RL-4 ({d2rl:,} at " \
            "width 64" in out
-    assert f"SimBa @ {CHEETAH}: width 46" in out and f"BroNet @ {CHEETAH}: width 64, 48,398" in out
+    assert f"SimBa @ {CHEETAH}: width 35" in out and f"BroNet @ {CHEETAH}: width 64, 48,398" in out
     assert experiments_main(["sizes", "modern", "--profile", "paper"]) == 0
     printed = capsys.readouterr().out
     assert f"SimBa @ {CHEETAH}: policy width 128, Q width 512" in printed and "given (variant_widths)" in printed
@@ -135,7 +135,7 @@ def test_bad_declarations_exit_2_naming_the_value(tmp_path, profile, keys, named
 def test_cannot_match_says_how_far_the_nearest_width_is(tmp_path):
     d = _modern_dir(tmp_path, _set("smoke", width=1, match_params={"to": "MLP-2", "variants": ["SimBa"]}))
     with pytest.raises(ConfigError, match=r"SimBa.*cannot match 'MLP-2'.*100 parameters at width 1.*width 1 gives "
-                                          r"145 \(\+45\.0%; tolerance 5%\)"):
+                                          r"175 \(\+75\.0%; tolerance 5%\)"):
         E.load("modern", d).trials("smoke")
 
 
