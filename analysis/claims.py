@@ -163,28 +163,29 @@ class Context:
 
 @dataclass(frozen=True)
 class Coverage:
-    """How many of the declared runs behind a sub-test are missing (and why) or FAILED."""
+    """Which declared runs behind a sub-test are missing (and why) or FAILED: sets of (artifact, variant, env,
+    seed), so that sub-tests reading the same runs add up to those runs once."""
 
-    declared: int = 0
-    missing: int = 0
-    failed: int = 0
-    reasons: tuple[tuple[str, int], ...] = ()
+    declared: frozenset = frozenset()
+    missing: tuple[tuple[tuple, str], ...] = ()
+    failed: frozenset = frozenset()
 
     def __add__(self, o: Coverage) -> Coverage:
-        r: dict[str, int] = dict(self.reasons)
-        for k, n in o.reasons:
-            r[k] = r.get(k, 0) + n
-        return Coverage(self.declared + o.declared, self.missing + o.missing, self.failed + o.failed,
-                        tuple(r.items()))
+        return Coverage(self.declared | o.declared, tuple(dict([*self.missing, *o.missing]).items()),
+                        self.failed | o.failed)
 
     def text(self) -> str:
         parts = []
         if self.missing:
-            why = "; ".join(f"{n} × {r}" for r, n in self.reasons)
-            parts.append(f"{self.missing} of {self.declared} declared runs missing ({why})")
+            reasons: dict[str, int] = {}
+            for _, r in self.missing:
+                reasons[r] = reasons.get(r, 0) + 1
+            why = "; ".join(f"{n} × {r}" for r, n in reasons.items())
+            parts.append(f"{len(self.missing)} of {len(self.declared)} declared runs missing ({why})")
         if self.failed:
-            parts.append(f"{self.failed} FAILED run{'s' if self.failed > 1 else ''} counted as "
-                         "failures (the lowest score of their environment)")
+            n = len(self.failed)
+            parts.append(f"{n} FAILED run{'s' if n > 1 else ''} counted as failures (the lowest score of their "
+                         "environment)")
         return "; ".join(parts)
 
 
@@ -201,19 +202,19 @@ def coverage(ctx: Context, sc: pd.DataFrame, variants: list[str], step: int | No
     why: dict[tuple, str] = {}
     if not ctx.miss.empty:
         why = {(r.variant, r.env, int(r.seed)): _short_reason(r.reason) for r in ctx.miss.itertuples()}
-    reasons: dict[str, int] = {}
-    n_missing = n_failed = 0
+    name = ctx.artifact.name
+    missing: dict[tuple, str] = {}
+    failed_keys = set()
     for v, e, s in members:
         key = (v, e, int(s))
         if key in scored:
             continue
         if key in failed:
-            n_failed += 1
+            failed_keys.add((name, *key))
             continue
-        n_missing += 1
-        r = why.get(key, f"finished, but no evaluation at {stats.step_text(step)}")
-        reasons[r] = reasons.get(r, 0) + 1
-    return Coverage(len(members), n_missing, n_failed, tuple(reasons.items()))
+        missing[(name, *key)] = why.get(key, f"finished, but no evaluation at {stats.step_text(step)}")
+    return Coverage(frozenset((name, v, e, int(s)) for v, e, s in members), tuple(missing.items()),
+                    frozenset(failed_keys))
 
 
 @dataclass

@@ -286,3 +286,17 @@ def test_claim5_does_not_pair_runs_by_seed_index():
     r = verdict(pd.concat([table(pts)]), _claim5_arts(), 5)
     assert r.verdict == stats.INCONCLUSIVE, [t.text for t in r.tests]
     assert abs(r.tests[0].interval.point) < 1e-9
+
+
+def test_coverage_of_sub_tests_on_the_same_runs_counts_them_once():
+    """Two sub-tests of one claim reading the same 20 missing runs say 20 of 40, not 40 of 80."""
+    from analysis.claims import Coverage
+
+    keys = [("table2", v, "rwrl:x", s) for v in ("TD3", "TD3-D2RL") for s in range(20)]
+    one = Coverage(frozenset(keys), tuple((k, "no run logged") for k in keys[:20]), frozenset())
+    both = one + one
+    assert both.text() == "20 of 40 declared runs missing (20 × no run logged)"
+    other = Coverage(frozenset([("figure2", "MLP-1", "gym:Ant-v5", 0)]), (),
+                     frozenset([("figure2", "MLP-1", "gym:Ant-v5", 0)]))
+    assert (both + other).text() == ("20 of 41 declared runs missing (20 × no run logged); 1 FAILED run counted as "
+                                     "failures (the lowest score of their environment)")
