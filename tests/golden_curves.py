@@ -1,14 +1,20 @@
 """Short seeded runs of every algorithm whose curves pin the library's numerical behaviour (issue 19 item 8).
 
-``python tests/golden_curves.py`` rewrites ``tests/data/golden_curves.json``; ``tests/test_golden.py`` reruns
-the same configurations and compares. Regenerate only for an intended numerical change, and say so in the
-commit. Recorded: evaluation returns, losses and srank at every logged step (not the per-episode train
-returns, whose logging step is the training loop's business).
+``python tests/golden_curves.py`` rewrites this machine kind's entry of ``tests/data/golden_curves.json``;
+``tests/test_golden.py`` reruns the same configurations and compares. Regenerate only for an intended numerical
+change (every recorded kind, on a machine of that kind), and say so in the commit. Recorded: evaluation returns,
+losses and srank at every logged step (not the per-episode train returns, whose logging step is the training
+loop's business).
+
+Curves are kept per machine kind (`machine_kind`: architecture and torch's CPU kernel level), because a seeded
+CPU run repeats bit for bit on one kind of machine but not across kinds: MKL and oneDNN pick other kernels on an
+AVX2 CPU than on an AVX-512 one, the sums round differently, and training amplifies the difference.
 """
 
 from __future__ import annotations
 
 import json
+import platform
 import sys
 from pathlib import Path
 
@@ -28,6 +34,11 @@ CONFIGS["curl"] = RunConfig(
     q_depth=2, policy_width=32, q_width=32, seeds=(0,), steps=480, eval_every=240, eval_episodes=1,
     srank_samples=32, hp=(("batch_size", 8), ("conv_filters", 8), ("start_steps", 10)),
 )
+
+
+def machine_kind() -> str:
+    """`<arch>-<torch CPU capability>`, e.g. `x86_64-AVX2`: the machines on which one seed gives one curve."""
+    return f"{platform.machine()}-{torch.backends.cpu.get_cpu_capability()}"
 
 
 def curves(cfg: RunConfig) -> dict[str, dict[str, list[list[float]]]]:
@@ -55,9 +66,11 @@ def curves(cfg: RunConfig) -> dict[str, dict[str, list[list[float]]]]:
 
 def main(names: list[str]) -> None:
     data = json.loads(PATH.read_text()) if PATH.exists() else {}
+    kind = data.setdefault(machine_kind(), {})
     for name in names or list(CONFIGS):
-        data[name] = {"config": CONFIGS[name].to_dict(), "curves": curves(CONFIGS[name])}
-        print(f"{name}: " + ", ".join(f"{s}: {v:.4f}" for s, v in data[name]["curves"]["0"]["eval/return"]))
+        kind[name] = {"config": CONFIGS[name].to_dict(), "curves": curves(CONFIGS[name])}
+        evals = kind[name]["curves"]["0"]["eval/return"]
+        print(f"{machine_kind()} {name}: " + ", ".join(f"{s}: {v:.4f}" for s, v in evals))
     PATH.parent.mkdir(parents=True, exist_ok=True)
     PATH.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
 
