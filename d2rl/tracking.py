@@ -38,8 +38,18 @@ def run_tags(cfg: RunConfig, seed: int) -> dict[str, str]:
         "policy_width": str(cfg.policy_width), "q_width": str(cfg.q_width), "width": width,
         "seed": str(seed), "config_hash": identity.member_hash(cfg, seed),
         "point_hash": identity.point_hash(cfg, seed),
-        "git_commit": git_commit(), "versions": versions(),
+        "git_commit": git_commit(), "versions": versions(), "machine": machine_kind(),
     }
+
+
+def machine_kind() -> str:
+    """`<arch>-<torch CPU capability>` (e.g. `x86_64-AVX2`): one seed gives one curve on one kind of machine;
+    another kind (other MKL/oneDNN kernels) rounds differently, so a run says where it ran."""
+    import platform
+
+    import torch
+
+    return f"{platform.machine()}-{torch.backends.cpu.get_cpu_capability()}"
 
 
 def git_commit() -> str:

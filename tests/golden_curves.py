@@ -14,13 +14,13 @@ AVX2 CPU than on an AVX-512 one, the sums round differently, and training amplif
 from __future__ import annotations
 
 import json
-import platform
 import sys
 from pathlib import Path
 
 import torch
 
 from d2rl.config import RunConfig
+from d2rl.tracking import machine_kind
 
 PATH = Path(__file__).parent / "data" / "golden_curves.json"
 _STATE = dict(env="gym:Pendulum-v1", policy_arch="mlp", policy_depth=2, q_arch="d2rl", q_depth=3, policy_width=32,
@@ -34,11 +34,6 @@ CONFIGS["curl"] = RunConfig(
     q_depth=2, policy_width=32, q_width=32, seeds=(0,), steps=480, eval_every=240, eval_episodes=1,
     srank_samples=32, hp=(("batch_size", 8), ("conv_filters", 8), ("start_steps", 10)),
 )
-
-
-def machine_kind() -> str:
-    """`<arch>-<torch CPU capability>`, e.g. `x86_64-AVX2`: the machines on which one seed gives one curve."""
-    return f"{platform.machine()}-{torch.backends.cpu.get_cpu_capability()}"
 
 
 def curves(cfg: RunConfig) -> dict[str, dict[str, list[list[float]]]]:

@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 
 import pytest
-from golden_curves import CONFIGS, PATH, curves, machine_kind
+from golden_curves import CONFIGS, PATH, curves
+
+from d2rl.tracking import machine_kind
 
 RTOL = 1e-6
 """Relative tolerance. A seeded CPU run repeats bit for bit; a change that only reorders float sums shows up
