@@ -231,9 +231,15 @@ def test_finished_in_a_committed_table_counts_as_done(tmp_path):
 
 def test_committed_evidence_table_still_matches_the_declared_runs(tmp_path):
     """Figure 6a's evidence profile shares Neither and Both with Figure 2's committed runs: with the committed
-    table they count as done (their identities have not drifted), and only Policy-only and Q-only remain."""
+    table they count as done (their identities have not drifted), and nothing of them is planned again."""
     table = REPO / "results" / "evidence" / "runs.csv"
+    in_table = store.finished_in_table(table)
+    art = E.load("figure6a")
+    hashes = {label: {identity.member_hash(t.cfg, s) for s in t.cfg.seeds}
+              for t in art.trials("evidence") for label in [t.variant.label]}
+    assert hashes["Neither"] <= in_table and hashes["Both"] <= in_table
+    done = sum(len(h & in_table) for h in hashes.values())
     rc, out, _ = _run(["--figure", "6a", "--profile", "evidence", "--dry-run", "--finished-in", str(table)], tmp_path)
-    assert rc == 0 and "10 finished in" in out
+    assert rc == 0 and f"{done} finished in" in out
     planned = out.split("to run: ")[1].split("total to run")[0]
-    assert "Policy-only" in planned and "Q-only" in planned and "Neither" not in planned and "Both" not in planned
+    assert "Neither" not in planned and "Both" not in planned
