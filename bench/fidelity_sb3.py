@@ -1,10 +1,10 @@
-"""Does our SAC learn as well as a standard implementation? Ours against Stable-Baselines3, same protocol.
+"""Do our SAC and TD3 learn as well as a standard implementation? Ours against Stable-Baselines3, same protocol.
 
-    python bench/fidelity_sb3.py                      # HalfCheetah-v5 and Hopper-v5, 5 seeds, 50k steps
-    python bench/fidelity_sb3.py --jobs 2             # two runs at a time (one thread each)
+    python bench/fidelity_sb3.py                      # SAC, HalfCheetah-v5 and Hopper-v5, 5 seeds, 50k steps
+    python bench/fidelity_sb3.py --algo td3 --jobs 2  # TD3, two runs at a time (one thread each)
     python bench/fidelity_sb3.py --report-only        # rebuild the report from the saved curves
 
-Both sides: MLP 2 x 256, batch 256, gamma 0.99, tau 0.005, initial temperature 0.1 (SB3's default
+SAC, both sides: MLP 2 x 256, batch 256, gamma 0.99, tau 0.005, initial temperature 0.1 (SB3's default
 starts at 1.0), target entropy -|A|, replay 1e6, `--start-steps` uniform-random steps with no
 updates during them (SB3's learning_starts does both), then one update per step; evaluation every
 `--eval-every` steps with 10 deterministic episodes on the same seeded evaluation environments
@@ -12,10 +12,19 @@ updates during them (SB3's learning_starts does both), then one update per step;
 it uses one learning rate for actor, critic and temperature (3e-4), where ours uses 1e-4 for the
 temperature (the paper's table); the report lists SB3's defaults beside the settings used.
 
+TD3, both sides at the TD3 authors' reference defaults (sfujim/TD3 main.py, which our TD3Params
+follow): MLP 2 x 256, learning rate 3e-4 for actor and critic, batch 256, gamma 0.99, tau 0.005,
+Gaussian exploration noise 0.1 x max action, target smoothing noise 0.2 clipped at 0.5, actor and
+targets updated every 2nd critic update. SB3's own TD3 defaults differ (learning rate 1e-3, net_arch
+[400, 300], no exploration noise unless given); the report lists them. The reference's 25,000 random
+steps are replaced by the same `--start-steps` on both sides, since 25,000 of 50,000 would leave
+half the budget unlearned.
+
 Each finished run is saved as its own CSV under `<out>/curves/` before the next starts, so a run cut
 off resumes by skipping what is there. The report (`<out>/README.md`, `<out>/curves.png`) gives the
 final return per implementation (mean ± SD over seeds) and rliable's probability of improvement
-P(ours > SB3) with its 95% bootstrap interval, per environment and over both.
+P(ours > SB3) with its 95% stratified-bootstrap interval (analysis.stats, seeded, so a rebuilt report
+repeats its numbers), per environment and over both.
 """
 
 from __future__ import annotations
@@ -31,17 +40,29 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 OURS, SB3 = "d2rl", "sb3"
-SB3_DEFAULTS = ("learning_rate 3e-4 (one for actor, critic and temperature), ent_coef 'auto' (initial 1.0), "
-                "learning_starts 100, batch 256, tau 0.005, gamma 0.99, buffer 1e6, net_arch [256, 256]")
+SB3_DEFAULTS = {
+    "sac": "learning_rate 3e-4 (one for actor, critic and temperature), ent_coef 'auto' (initial 1.0), "
+           "learning_starts 100, batch 256, tau 0.005, gamma 0.99, buffer 1e6, net_arch [256, 256]",
+    "td3": "learning_rate 1e-3, learning_starts 100, batch 256, tau 0.005, gamma 0.99, buffer 1e6, net_arch "
+           "[400, 300], action_noise None (no exploration noise), policy_delay 2, target_policy_noise 0.2, "
+           "target_noise_clip 0.5",
+}
+SB3_AS_OURS = {
+    "sac": "learning_rate 3e-4, ent_coef auto_0.1, learning_starts {start}, batch 256, tau 0.005, gamma 0.99",
+    "td3": "learning_rate 3e-4, learning_starts {start}, batch 256, tau 0.005, gamma 0.99, net_arch [256, 256], "
+           "action_noise NormalActionNoise(0, 0.1), policy_delay 2, target_policy_noise 0.2, target_noise_clip 0.5",
+}
+OUT = {"sac": ROOT / "results" / "evidence" / "fidelity-sb3",  # SAC's report predates --algo: same folder
+       "td3": ROOT / "results" / "evidence" / "fidelity-sb3-td3"}
 
 
 def _settings(a: argparse.Namespace) -> dict:
-    return {"steps": a.steps, "start_steps": a.start_steps, "eval_every": a.eval_every, "eval_episodes": 10,
-            "width": 256, "batch_size": 256}
+    return {"algo": a.algo, "steps": a.steps, "start_steps": a.start_steps, "eval_every": a.eval_every,
+            "eval_episodes": 10, "width": 256, "batch_size": 256}
 
 
 def run_ours(env: str, seeds: list[int], s: dict) -> list[tuple]:
-    """Our SAC, all seeds packed in one process: rows (impl, env, seed, step, return)."""
+    """Our SAC or TD3 (default hyperparameters otherwise), seeds packed: rows (impl, env, seed, step, return)."""
     import torch
 
     torch.set_num_threads(1)
@@ -49,7 +70,7 @@ def run_ours(env: str, seeds: list[int], s: dict) -> list[tuple]:
     from d2rl.tracking import MemorySink
     from d2rl.train import train
 
-    cfg = RunConfig(algo="sac", env=f"gym:{env}", seeds=tuple(seeds), steps=s["steps"], eval_every=s["eval_every"],
+    cfg = RunConfig(algo=s["algo"], env=f"gym:{env}", seeds=tuple(seeds), steps=s["steps"], eval_every=s["eval_every"],
                     eval_episodes=s["eval_episodes"], policy_width=s["width"], q_width=s["width"]).replace(
         hp={"start_steps": s["start_steps"], "update_during_start": False, "batch_size": s["batch_size"]})
     sink = MemorySink()
@@ -71,12 +92,26 @@ class _SB3Policy:
         return torch.as_tensor(a, dtype=torch.float32).reshape(*x.shape[:-1], -1)
 
 
+def _sb3_model(train_env, seed: int, s: dict):
+    """SB3's SAC or TD3 configured as ours (module docstring)."""
+    from stable_baselines3 import SAC, TD3
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    common = {"learning_rate": 3e-4, "buffer_size": 1_000_000, "learning_starts": s["start_steps"],
+              "batch_size": s["batch_size"], "tau": 0.005, "gamma": 0.99, "train_freq": 1, "gradient_steps": 1,
+              "policy_kwargs": {"net_arch": [s["width"], s["width"]]}, "seed": seed, "device": "cpu", "verbose": 0}
+    if s["algo"] == "sac":
+        return SAC("MlpPolicy", train_env, ent_coef="auto_0.1", target_entropy="auto", **common)
+    n = train_env.action_space.shape[-1]  # SB3 adds the noise to actions scaled to [-1, 1]: units of max action
+    return TD3("MlpPolicy", train_env, action_noise=NormalActionNoise(np.zeros(n), 0.1 * np.ones(n)), policy_delay=2,
+               target_policy_noise=0.2, target_noise_clip=0.5, **common)
+
+
 def run_sb3(env: str, seed: int, s: dict) -> list[tuple]:
-    """SB3's SAC for one seed, evaluated by our `evaluate` on our seeded evaluation envs."""
+    """SB3's SAC or TD3 for one seed, evaluated by our `evaluate` on our seeded evaluation envs."""
     import torch
 
     torch.set_num_threads(1)
-    from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
     from d2rl import envs
@@ -93,10 +128,7 @@ def run_sb3(env: str, seed: int, s: dict) -> list[tuple]:
             return True
 
     train_env = envs.make(f"gym:{env}", seed=seed)
-    model = SAC("MlpPolicy", train_env, learning_rate=3e-4, buffer_size=1_000_000, learning_starts=s["start_steps"],
-                batch_size=s["batch_size"], tau=0.005, gamma=0.99, train_freq=1, gradient_steps=1,
-                ent_coef="auto_0.1", target_entropy="auto", policy_kwargs={"net_arch": [s["width"], s["width"]]},
-                seed=seed, device="cpu", verbose=0)
+    model = _sb3_model(train_env, seed, s)
     model.learn(total_timesteps=s["steps"], callback=Eval())
     for row in eval_envs[0]:
         row.close()
@@ -123,30 +155,33 @@ def report(out: Path, a: argparse.Namespace) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import pandas as pd
-    from rliable import library as rly
-    from rliable import metrics
+
+    from analysis.stats import bootstrap, poi_stat
 
     df = pd.concat([pd.read_csv(p) for p in sorted((out / "curves").glob("*.csv"))], ignore_index=True)
     final = df[df["step"] == df.groupby("env")["step"].transform("max")]
     envs_ = sorted(final["env"].unique())
-    lines = [f"# Our SAC against Stable-Baselines3 {_sb3_version()}", "",
+    algo = a.algo.upper()
+    lines = [f"# Our {algo} against Stable-Baselines3 {_sb3_version()}", "",
              f"Budget: {a.steps:,} environment steps per run, seeds {a.seeds}, MLP 2 x 256, "
              f"{a.start_steps:,} uniform-random steps without updates, then one update per step; 10 deterministic "
              f"evaluation episodes every {a.eval_every:,} steps on the same seeded environments. "
-             "Command: `python bench/fidelity_sb3.py` (see its docstring for every setting).", "",
-             f"SB3 configured as ours: learning_rate 3e-4, ent_coef auto_0.1, learning_starts {a.start_steps}, "
-             f"batch 256, tau 0.005, gamma 0.99. SB3's own defaults: {SB3_DEFAULTS}.", "",
+             f"Command: `python bench/fidelity_sb3.py{'' if a.algo == 'sac' else ' --algo ' + a.algo}` "
+             "(see its docstring for every setting).", "",
+             f"SB3 configured as ours: {SB3_AS_OURS[a.algo].format(start=a.start_steps)}. "
+             f"SB3's own defaults: {SB3_DEFAULTS[a.algo]}.", "",
              "| env | d2rl (mean ± SD) | SB3 (mean ± SD) | seeds | P(d2rl > SB3) [95% CI] |", "|---|---|---|---|---|"]
     for env in envs_ + ["both"]:
         sel = final if env == "both" else final[final["env"] == env]
         cols = envs_ if env == "both" else [env]
         x = {impl: np.stack([sel[(sel["impl"] == impl) & (sel["env"] == e)].sort_values("seed")["return"].to_numpy()
                              for e in cols], axis=1) for impl in (OURS, SB3)}  # [seeds, envs]
-        p, ci = rly.get_interval_estimates({"p": (x[OURS], x[SB3])}, metrics.probability_of_improvement, reps=2000)
-        lo, hi = (float(v) for v in ci["p"][:, 0])
+        cols_of = {impl: [x[impl][:, j] for j in range(x[impl].shape[1])] for impl in x}
+        iv = bootstrap({"x": cols_of[OURS], "y": cols_of[SB3]}, lambda r: poi_stat(r["x"], r["y"]))
+        lo, hi = iv.lo, iv.hi
         means = ("— | —" if env == "both"
                  else " | ".join(f"{x[i].mean():.0f} ± {x[i].std(ddof=1):.0f}" for i in (OURS, SB3)))
-        lines.append(f"| {env} | {means} | {x[OURS].shape[0]} | {float(np.squeeze(p['p'])):.2f} [{lo:.2f}, {hi:.2f}] |")
+        lines.append(f"| {env} | {means} | {x[OURS].shape[0]} | {iv.point:.2f} [{lo:.2f}, {hi:.2f}] |")
     verdict = ("not worse: the interval contains or lies above 0.5" if hi >= 0.5
                else "WORSE: the interval lies below 0.5")
     lines += ["", f"Verdict over both environments: ours is {verdict}.", ""]
@@ -155,7 +190,7 @@ def report(out: Path, a: argparse.Namespace) -> Path:
         for impl, color in ((OURS, "C3"), (SB3, "C0")):
             c = df[(df["env"] == env) & (df["impl"] == impl)].groupby("step")["return"]
             m, sd = c.mean(), c.std(ddof=1).fillna(0.0)
-            ax.plot(m.index, m.values, color=color, label="d2rl SAC" if impl == OURS else "SB3 SAC")
+            ax.plot(m.index, m.values, color=color, label=f"{'d2rl' if impl == OURS else 'SB3'} {algo}")
             ax.fill_between(m.index, m - sd, m + sd, color=color, alpha=0.2)
         ax.set_title(env)
         ax.set_xlabel("environment steps")
@@ -181,13 +216,14 @@ def _sb3_version() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--algo", choices=tuple(OUT), default="sac", help="which agent to compare (default sac)")
     p.add_argument("--envs", default="HalfCheetah-v5,Hopper-v5")
     p.add_argument("--seeds", default="0-4")
     p.add_argument("--steps", type=int, default=50_000)
     p.add_argument("--start-steps", type=int, default=10_000)
     p.add_argument("--eval-every", type=int, default=5_000)
     p.add_argument("--jobs", type=int, default=1, help="runs at a time, one thread each (default 1)")
-    p.add_argument("--out", default=str(ROOT / "results" / "evidence" / "fidelity-sb3"))
+    p.add_argument("--out", default=None, help="report folder (default results/evidence/fidelity-sb3[-td3])")
     p.add_argument("--impl", choices=("both", OURS, SB3), default="both", help="which side to run (default both)")
     p.add_argument("--report-only", action="store_true")
     a = p.parse_args(argv)
@@ -199,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(str(e))
     if a.steps < a.eval_every or a.jobs < 1:
         p.error(f"need --steps >= --eval-every and --jobs >= 1, got {a.steps}, {a.eval_every}, {a.jobs}")
-    out = Path(a.out)
+    out = Path(a.out) if a.out else OUT[a.algo]
     (out / "curves").mkdir(parents=True, exist_ok=True)
     jobs = []
     for env in a.envs.split(","):
