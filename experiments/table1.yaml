@@ -121,7 +121,9 @@ profiles:
       the six tasks, those SAC from states learns soonest (paper Table 1, 100K column: cartpole-swingup 717,
       reacher-easy 752, ball_in_cup-catch 867, finger-spin 459); 5 seeds packed, 30,000 env steps (action
       repeat 1), width 64 (the paper: 1024), 10 evaluation points of 10 episodes; the 15,000 and 30,000 scores
-      stand in for 100K and 500K.
+      stand in for 100K and 500K. Measured (2026-12-18, results/evidence): at this budget SAC clears 3x random on
+      cartpole-swingup and ball_in_cup-catch only; reacher-easy reaches 2.2x, and on finger-spin no variant has
+      begun (means 1-10, random 0.3), so that task only adds ties; more steps, not more seeds, would mend it.
     envs: [dmc:finger-spin, dmc:cartpole-swingup, dmc:reacher-easy, dmc:ball_in_cup-catch]
     variants: [SAC, SAC-ResNet, SAC-D2RL]
     steps: 30000
