@@ -134,6 +134,8 @@ def launch(plan: Plan, args: argparse.Namespace, ckpt_root: Path, out=sys.stdout
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # with verbose=0: no tables of Ray's own
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ["RAY_CHDIR_TO_TRIAL_DIR"] = "0"
+    if not args.address:  # the raylet we start reads it: its workers run at our priority, not Ray's nice 15, so
+        os.environ.setdefault("RAY_worker_niceness", "0")  # any other busy process no longer starves the trials
     import logging
 
     import ray
