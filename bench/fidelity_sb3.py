@@ -174,14 +174,13 @@ def report(out: Path, a: argparse.Namespace) -> Path:
     for env in envs_ + ["both"]:
         sel = final if env == "both" else final[final["env"] == env]
         cols = envs_ if env == "both" else [env]
-        x = {impl: np.stack([sel[(sel["impl"] == impl) & (sel["env"] == e)].sort_values("seed")["return"].to_numpy()
-                             for e in cols], axis=1) for impl in (OURS, SB3)}  # [seeds, envs]
-        cols_of = {impl: [x[impl][:, j] for j in range(x[impl].shape[1])] for impl in x}
-        iv = bootstrap({"x": cols_of[OURS], "y": cols_of[SB3]}, lambda r: poi_stat(r["x"], r["y"]))
+        x = {impl: [sel[(sel["impl"] == impl) & (sel["env"] == e)]["return"].to_numpy() for e in cols]
+             for impl in (OURS, SB3)}  # per implementation, one array of final returns per env
+        iv = bootstrap({"x": x[OURS], "y": x[SB3]}, lambda r: poi_stat(r["x"], r["y"]))
         lo, hi = iv.lo, iv.hi
         means = ("— | —" if env == "both"
-                 else " | ".join(f"{x[i].mean():.0f} ± {x[i].std(ddof=1):.0f}" for i in (OURS, SB3)))
-        lines.append(f"| {env} | {means} | {x[OURS].shape[0]} | {iv.point:.2f} [{lo:.2f}, {hi:.2f}] |")
+                 else " | ".join(f"{x[i][0].mean():.0f} ± {x[i][0].std(ddof=1):.0f}" for i in (OURS, SB3)))
+        lines.append(f"| {env} | {means} | {min(map(len, x[OURS]))} | {iv.point:.2f} [{lo:.2f}, {hi:.2f}] |")
     verdict = ("not worse: the interval contains or lies above 0.5" if hi >= 0.5
                else "WORSE: the interval lies below 0.5")
     lines += ["", f"Verdict over both environments: ours is {verdict}.", ""]

@@ -134,8 +134,6 @@ def launch(plan: Plan, args: argparse.Namespace, ckpt_root: Path, out=sys.stdout
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # with verbose=0: no tables of Ray's own
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
     os.environ["RAY_CHDIR_TO_TRIAL_DIR"] = "0"
-    if not args.address:  # the raylet we start reads it: its workers run at our priority, not Ray's nice 15, so
-        os.environ.setdefault("RAY_worker_niceness", "0")  # any other busy process no longer starves the trials
     import logging
 
     import ray
@@ -165,6 +163,8 @@ def launch(plan: Plan, args: argparse.Namespace, ckpt_root: Path, out=sys.stdout
 
             # else Ray replaces 127.0.0.1 by the host's public address and listens on every interface
             ray_constants.ENABLE_RAY_CLUSTER = False  # (ray imported earlier in this process read the env var)
+            # the raylet started here reads it: its workers run at our priority, not Ray's nice 15 (at which any
+            os.environ.setdefault("RAY_worker_niceness", "0")  # other busy process starves the trials)
             ray.init(num_cpus=args.cpus or os.cpu_count() or 2, _temp_dir=temp,
                      _node_ip_address="127.0.0.1", **common)
             host = ray.get_runtime_context().gcs_address.rsplit(":", 1)[0]
