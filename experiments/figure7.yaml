@@ -62,11 +62,15 @@ profiles:
       The two Fetch tasks of the paper's figure that one worker can solve on 2 CPU cores: Push and PickAndPlace,
       the baseline (HER's 3 x 256) against D2RL-4 at HER's width 256, 5 packed seeds, HER's single-worker
       schedule (40 updates after every 2 episodes), 100,000 environment steps (2,000 episodes), 10 evaluation
-      points of 10 episodes on eval/success. Public single-worker DDPG+HER reports solve both within about
-      50,000-100,000 steps. Deviations from the paper: one worker (HER's paper used many), 100,000 steps, not the
-      paper's x-axis; Fetch Slide left out (about 1M steps with one worker).
+      points of 10 episodes on eval/success; Push runs on to 300,000 steps (6,000 episodes), to the point where
+      the baseline's success levels off. Public single-worker DDPG+HER reports on Push disagree: a maintainer's run
+      in github.com/openai/baselines/issues/591 is at 0.89 test success after 1,000 episodes (50,000 steps);
+      others report no success after 18 epochs (90,000 steps) with one process; our seed 0 stood at 0.2 at 100,000 steps. Deviations from
+      the paper: one worker (HER's paper used many), 100,000 steps (Push 300,000), not the paper's x-axis; Fetch
+      Slide left out (about 1M steps with one worker).
     envs: [fetch:FetchPush-v4, fetch:FetchPickAndPlace-v4]
     steps: 100000
+    env_steps: {fetch:FetchPush-v4: 300000}
     seeds: [0, 1, 2, 3, 4]
     width: 256
     eval_every: 10000
