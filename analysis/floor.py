@@ -56,6 +56,10 @@ RELATIVE_MARGIN = 0.10
 SCALE_MARGIN = 0.05
 """Share of the env's score scale the baseline must beat the floor by (whichever share is larger)."""
 RATES = ("eval/success", "eval/success_rate")
+MIN_SEEDS = 2
+"""Finished baseline seeds (and floor seeds) a check needs: with one, the baseline's seed-to-seed spread is unknown,
+so no interval can tell its score from a policy's evaluation noise (one Fetch seed at 0.1 success looks like
+learning against a floor measured on other episodes)."""
 POLICY_WORDS = {RANDOM: "uniform random", DO_NOTHING: "do-nothing"}
 """How a floor policy is named in text and on figures."""
 
@@ -283,6 +287,11 @@ def judge(c: Check, scale: float | None, reps: int = stats.REPS) -> Check:
         c.learned, c.reason = None, (f"no floor measured for {env_label(c.env)} (the env cannot be built here), so "
                                      f"`{c.baseline}`'s {_fmt(c.metric, c.final or 0.0)} cannot be told from "
                                      "a policy that learns nothing")
+        return c
+    if min(len(c.finals), len(c.floor.per_seed)) < MIN_SEEDS:
+        c.learned, c.reason = None, (f"{len(c.finals)} finished `{c.baseline}` seed(s) and {len(c.floor.per_seed)} "
+                                     f"floor seed(s): at least {MIN_SEEDS} of each are needed to tell a score from "
+                                     "evaluation noise")
         return c
     c.margin = margin(c.floor.value, scale)
     samples = {"baseline": [np.asarray(c.finals, dtype=float)],

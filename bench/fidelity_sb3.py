@@ -1,7 +1,9 @@
 """Do our SAC and TD3 learn as well as a standard implementation? Ours against Stable-Baselines3, same protocol.
 
     python bench/fidelity_sb3.py                      # SAC, HalfCheetah-v5 and Hopper-v5, 5 seeds, 50k steps
-    python bench/fidelity_sb3.py --algo td3 --jobs 2  # TD3, two runs at a time (one thread each)
+    python bench/fidelity_sb3.py --algo td3 --jobs 2  # TD3, HalfCheetah, Hopper, Walker2d; two runs at a time
+    python bench/fidelity_sb3.py --envs dmc:walker-walk,dmc:cheetah-run --start-steps 1000
+                                                      # SAC on DM Control (Table 1's tasks), SB3 on its own adapter
     python bench/fidelity_sb3.py --report-only        # rebuild the report from the saved curves
     python bench/fidelity_sb3.py --arch d2rl --depth 4 --envs HalfCheetah-v5 --seeds 0-2 --steps 15000 \
         --start-steps 5000 --jobs 2                   # our SAC-D2RL against SB3's SAC with d2rl.sb3.SACPolicy
@@ -21,6 +23,12 @@ targets updated every 2nd critic update. SB3's own TD3 defaults differ (learning
 [400, 300], no exploration noise unless given); the report lists them. The reference's 25,000 random
 steps are replaced by the same `--start-steps` on both sides, since 25,000 of 50,000 would leave
 half the budget unlearned.
+
+DM Control (`--envs dmc:<domain>-<task>,...`): ours trains on our wrapper (d2rl.envs.dmc), SB3 on `DMCGym`, a
+plain Gymnasium adapter over `dm_control.suite` written here so that the check shares no environment code with
+the library; each side is evaluated on its own envs built with the same evaluation seeds. The settings are
+Table 1's for SAC from states (the paper's: batch 256, learning rates 3e-4, temperature 1e-4, initial
+temperature 0.1; a 1,000-step random start), width 256.
 
 `--arch`/`--depth` other than mlp/2 put the same architecture on both sides: ours through `RunConfig`'s
 policy and Q trunks, SB3's through d2rl.sb3's policies (`policy_kwargs=dict(arch, depth, width, init)`, init
@@ -42,7 +50,9 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import ClassVar
 
+import gymnasium as gym
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -61,6 +71,84 @@ SB3_AS_OURS = {
 }
 OUT = {"sac": ROOT / "results" / "evidence" / "fidelity-sb3",  # SAC's report predates --algo: same folder
        "td3": ROOT / "results" / "evidence" / "fidelity-sb3-td3"}
+DMC_OUT = {"sac": ROOT / "results" / "evidence" / "fidelity-sb3-dmc"}
+DEFAULT_ENVS = {"sac": "HalfCheetah-v5,Hopper-v5", "td3": "HalfCheetah-v5,Hopper-v5,Walker2d-v5"}
+DIFFERENCES = {
+    "sac": [
+        "temperature learning rate: ours 1e-4 (the paper's table), SB3 3e-4 (one learning rate for actor, critic "
+        "and temperature)",
+        "log-std clamp: ours [-5, 2] (the paper's listing), SB3 [-20, 2]",
+        "initialisation: ours Xavier-uniform weights and zero biases, SB3 PyTorch's nn.Linear default",
+        "update order: ours samples the actor's actions after the critic step; SB3 samples them before it (and "
+        "steps the temperature first), then scores them with the updated critic",
+    ],
+    "td3": [
+        "none in the hyperparameters or the initialisation (both PyTorch's nn.Linear default): both sides follow "
+        "the TD3 authors' defaults listed above; each side draws its own random numbers",
+    ],
+}
+DMC_DIFFERENCES = [
+    "environment code: ours d2rl.envs.dmc (observation keys in sorted order), SB3's DMCGym here (dm_control's "
+    "own key order); the same tasks, seeds, rewards and 1,000-step time limit, which both treat as a truncation",
+]
+
+
+def family_id(env: str) -> str:
+    """``dmc:walker-walk`` as given; a bare name is a Gymnasium id (``HalfCheetah-v5`` -> ``gym:HalfCheetah-v5``)."""
+    return env if ":" in env else f"gym:{env}"
+
+
+def is_dmc(env: str) -> bool:
+    return family_id(env).startswith("dmc:")
+
+
+class DMCGym(gym.Env):
+    """A plain Gymnasium env over ``dm_control.suite.load(domain, task)``: observations are the time step's arrays
+    flattened in dm_control's own key order, episodes end by truncation at the task's time limit. Built here, not
+    from d2rl.envs, so that SB3's side of the check runs on code the library does not share."""
+
+    metadata: ClassVar[dict] = {"render_modes": []}
+
+    def __init__(self, task_id: str, seed: int) -> None:
+        from dm_control import suite
+
+        domain, task = task_id.split("-", 1)
+        self._env = suite.load(domain, task, task_kwargs={"random": seed})
+        spec = self._env.action_spec()
+        self.action_space = gym.spaces.Box(spec.minimum.astype(np.float32), spec.maximum.astype(np.float32),
+                                           dtype=np.float32)
+        n = sum(int(np.prod(v.shape)) for v in self._env.observation_spec().values())
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
+
+    @staticmethod
+    def _flat(ts) -> np.ndarray:
+        return np.concatenate([np.asarray(v, dtype=np.float32).ravel() for v in ts.observation.values()])
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:  # a new seed restarts the task's random stream
+            self._env.task._random = np.random.RandomState(seed)
+        return self._flat(self._env.reset()), {}
+
+    def step(self, action):
+        ts = self._env.step(np.asarray(action, dtype=np.float64))
+        return self._flat(ts), float(ts.reward or 0.0), False, ts.last(), {}
+
+    def close(self) -> None:
+        self._env.close()
+
+
+def _make(env: str, seed: int, side: str):
+    """The env one side trains or evaluates on: ours through d2rl.envs; SB3's on DM Control through DMCGym."""
+    if side == SB3 and is_dmc(env):
+        return DMCGym(family_id(env).split(":", 1)[1], seed)
+    from d2rl import envs
+
+    return envs.make(family_id(env), seed=seed)
+
+
+def _file(env: str) -> str:
+    return env.replace(":", "-")
 
 
 def _settings(a: argparse.Namespace) -> dict:
@@ -80,7 +168,7 @@ def _net(a: argparse.Namespace) -> str:
 def _command(a: argparse.Namespace) -> str:
     """The command that made the curves: every setting away from its default, in the parser's order."""
     flags = [("--algo", a.algo, "sac"), ("--arch", a.arch, "mlp"), ("--depth", a.depth, 2),
-             ("--envs", a.envs, "HalfCheetah-v5,Hopper-v5"), ("--seeds", a.seeds, "0-4"), ("--steps", a.steps, 50_000),
+             ("--envs", a.envs, DEFAULT_ENVS[a.algo]), ("--seeds", a.seeds, "0-4"), ("--steps", a.steps, 50_000),
              ("--start-steps", a.start_steps, 10_000), ("--eval-every", a.eval_every, 5_000)]
     return " ".join(["python bench/fidelity_sb3.py", *(f"{f} {v}" for f, v, d in flags if v != d)])
 
@@ -94,7 +182,8 @@ def run_ours(env: str, seeds: list[int], s: dict) -> list[tuple]:
     from d2rl.tracking import MemorySink
     from d2rl.train import train
 
-    cfg = RunConfig(algo=s["algo"], env=f"gym:{env}", seeds=tuple(seeds), steps=s["steps"], eval_every=s["eval_every"],
+    cfg = RunConfig(algo=s["algo"], env=family_id(env), seeds=tuple(seeds), steps=s["steps"],
+                    eval_every=s["eval_every"],
                     eval_episodes=s["eval_episodes"], policy_arch=s["arch"], q_arch=s["arch"], policy_depth=s["depth"],
                     q_depth=s["depth"], policy_width=s["width"], q_width=s["width"]).replace(
         hp={"start_steps": s["start_steps"], "update_during_start": False, "batch_size": s["batch_size"]})
@@ -148,11 +237,10 @@ def run_sb3(env: str, seed: int, s: dict) -> list[tuple]:
     torch.set_num_threads(1)
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from d2rl import envs
     from d2rl.train import eval_seed, evaluate
 
     rows: list[tuple] = []
-    eval_envs = [[envs.make(f"gym:{env}", seed=eval_seed(seed, e)) for e in range(s["eval_episodes"])]]
+    eval_envs = [[_make(env, eval_seed(seed, e), SB3) for e in range(s["eval_episodes"])]]
 
     class Eval(BaseCallback):
         def _on_step(self) -> bool:
@@ -161,7 +249,7 @@ def run_sb3(env: str, seed: int, s: dict) -> list[tuple]:
                 rows.append((SB3, env, seed, int(self.num_timesteps), float(mean[0])))
             return True
 
-    train_env = envs.make(f"gym:{env}", seed=seed)
+    train_env = _make(env, seed, SB3)
     model = _sb3_model(train_env, seed, s)
     model.learn(total_timesteps=s["steps"], callback=Eval())
     for row in eval_envs[0]:
@@ -181,6 +269,29 @@ def _job(kind: str, env: str, seeds: list[int], s: dict, path: str) -> str:
     df.to_csv(tmp, index=False)
     tmp.replace(path)  # a finished run only: a killed one leaves nothing half-written
     return f"{Path(path).name}: {time.time() - t0:.0f} s"
+
+
+SHIFTS = tuple(np.arange(0.25, 4.01, 0.25))
+"""Gaps between the two sides' means, in units of the seed-to-seed SD, that `detectable_shift` tries."""
+POWER, TRIALS = 0.8, 200
+
+
+def detectable_shift(n: int, envs: int, trials: int = TRIALS, power: float = POWER, seed: int = 0) -> float | None:
+    """The smallest gap (in seed-to-seed SDs, the same in every env) at which the report's test, the 95% interval
+    of P(ours > SB3) lying below 0.5, calls ours worse in at least ``power`` of ``trials`` simulated samples of
+    ``n`` normal final returns per side and env; None if no gap in `SHIFTS` reaches it."""
+    from analysis.stats import poi_interval
+
+    rng = np.random.default_rng(seed)
+    for d in SHIFTS:
+        worse = 0
+        for _ in range(trials):
+            ours = [rng.normal(0.0, 1.0, n) for _ in range(envs)]
+            sb3 = [rng.normal(d, 1.0, n) for _ in range(envs)]
+            worse += poi_interval(ours, sb3, reps=500).hi < 0.5
+        if worse >= power * trials:
+            return float(d)
+    return None
 
 
 def report(out: Path, a: argparse.Namespace) -> Path:
@@ -228,7 +339,20 @@ def report(out: Path, a: argparse.Namespace) -> Path:
         lines.append(f"| {env} | {means} | {min(map(len, x[OURS]))} | {iv.point:.2f} [{lo:.2f}, {hi:.2f}] |")
     verdict = ("not worse: the interval contains or lies above 0.5" if hi >= 0.5
                else "WORSE: the interval lies below 0.5")
-    lines += ["", f"Verdict over both environments: ours is {verdict}.", ""]
+    n_seeds = min(min(map(len, x[OURS])), min(map(len, x[SB3])))
+    shift = detectable_shift(n_seeds, len(envs_))
+    can = (f"{shift:.2f} seed-to-seed SDs" if shift is not None
+           else f"more than {SHIFTS[-1]:.0f} seed-to-seed SDs")
+    differences = DIFFERENCES[a.algo] + (DMC_DIFFERENCES if all(map(is_dmc, envs_)) else [])
+    where = "the one environment" if len(envs_) == 1 else f"each of {len(envs_)} environments"
+    over = envs_[0] if len(envs_) == 1 else f"all {len(envs_)} environments"
+    lines += ["", f"Verdict on {over}: ours is {verdict}.", "",
+              f"What this test can see: it calls ours worse only when the interval lies below 0.5. At {n_seeds} seeds "
+              f"in {where} it does so in {POWER:.0%} of samples once SB3's final returns "
+              f"sit {can} above ours in every environment (normal returns, {TRIALS} simulated samples per shift, "
+              "the same interval; `detectable_shift`). A smaller gap can pass as not worse, so 'not worse' here "
+              "rules out only a gap of that size.", "",
+              "Differences left between the two sides:", "", *(f"- {d}" for d in differences), ""]
     fig, axes = plt.subplots(1, len(envs_), figsize=(5 * len(envs_), 3.6), squeeze=False)
     for ax, env in zip(axes[0], envs_):
         for impl, color in ((OURS, "C3"), (SB3, "C0")):
@@ -263,16 +387,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--algo", choices=tuple(OUT), default="sac", help="which agent to compare (default sac)")
     p.add_argument("--arch", default="mlp", help="trunk of policy and Q on both sides, a d2rl.nets arch (default mlp)")
     p.add_argument("--depth", type=int, default=2, help="hidden layers of every trunk (default 2)")
-    p.add_argument("--envs", default="HalfCheetah-v5,Hopper-v5")
+    p.add_argument("--envs", default=None, help="comma-separated; Gymnasium ids, or dmc:<domain>-<task> "
+                   f"(default: {DEFAULT_ENVS['sac']} for sac, {DEFAULT_ENVS['td3']} for td3)")
     p.add_argument("--seeds", default="0-4")
     p.add_argument("--steps", type=int, default=50_000)
-    p.add_argument("--start-steps", type=int, default=10_000)
+    p.add_argument("--start-steps", type=int, default=10_000, help="uniform-random steps without updates "
+                   "(default 10,000; Table 1's DM Control runs use 1,000)")
     p.add_argument("--eval-every", type=int, default=5_000)
     p.add_argument("--jobs", type=int, default=1, help="runs at a time, one thread each (default 1)")
-    p.add_argument("--out", default=None, help="report folder (default results/evidence/fidelity-sb3[-td3])")
+    p.add_argument("--out", default=None, help="report folder (default results/evidence/fidelity-sb3[-td3|-dmc])")
     p.add_argument("--impl", choices=("both", OURS, SB3), default="both", help="which side to run (default both)")
+    p.add_argument("--no-pack", action="store_true", help="our side one seed a run (saved one file a seed, so a "
+                   "cut-off sitting keeps every finished seed), instead of all seeds packed in one run")
     p.add_argument("--report-only", action="store_true")
     a = p.parse_args(argv)
+    a.envs = a.envs or DEFAULT_ENVS[a.algo]
     from d2rl.config import ConfigError, parse_seeds
 
     try:
@@ -285,12 +414,22 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"bad --arch {a.arch!r} / --depth {a.depth}; arch one of {', '.join(sorted(ARCHS))}, depth >= 1")
     if a.steps < a.eval_every or a.jobs < 1:
         p.error(f"need --steps >= --eval-every and --jobs >= 1, got {a.steps}, {a.eval_every}, {a.jobs}")
-    out = Path(a.out) if a.out else OUT[a.algo] / ("" if (a.arch, a.depth) == ("mlp", 2) else f"{a.arch}-{a.depth}")
+    env_list = a.envs.split(",")
+    dmc = [is_dmc(e) for e in env_list]
+    if any(dmc) and not all(dmc):
+        p.error(f"--envs {a.envs!r} mixes DM Control with Gymnasium tasks; compare one suite at a time")
+    if all(dmc) and a.algo not in DMC_OUT:
+        p.error(f"--algo {a.algo!r} has no DM Control check; valid on dmc: {', '.join(DMC_OUT)}")
+    base = DMC_OUT[a.algo] if all(dmc) else OUT[a.algo]
+    out = Path(a.out) if a.out else base / ("" if (a.arch, a.depth) == ("mlp", 2) else f"{a.arch}-{a.depth}")
     (out / "curves").mkdir(parents=True, exist_ok=True)
     jobs = []
-    for env in a.envs.split(","):
-        jobs.append((OURS, env, seeds, out / "curves" / f"{OURS}-{env}.csv"))
-        jobs += [(SB3, env, [seed], out / "curves" / f"{SB3}-{env}-s{seed}.csv") for seed in seeds]
+    for env in env_list:
+        if a.no_pack:
+            jobs += [(OURS, env, [seed], out / "curves" / f"{OURS}-{_file(env)}-s{seed}.csv") for seed in seeds]
+        else:
+            jobs.append((OURS, env, seeds, out / "curves" / f"{OURS}-{_file(env)}.csv"))
+        jobs += [(SB3, env, [seed], out / "curves" / f"{SB3}-{_file(env)}-s{seed}.csv") for seed in seeds]
     if not a.report_only:
         todo = [j for j in jobs if not j[3].exists() and a.impl in ("both", j[0])]
         print(f"{sum(j[3].exists() for j in jobs)} of {len(jobs)} runs already saved; running {len(todo)}", flush=True)

@@ -127,6 +127,16 @@ def test_a_success_rate_is_checked_against_the_better_policys_rate():
     assert _judge([0.05, 0.0, 0.1], still=(0.0, 0.0, 0.0), **rate).learned is False  # 0.05 above: not past 0.05
 
 
+def test_one_seed_cannot_show_learning():
+    # one seed far above the floor: its spread is unknown, so no interval can say it learned
+    one = _judge([0.2], still=(0.0, 0.1, 0.0, 0.0, 0.1), metric="eval/success", scale=1.0,
+                 random=(0.0, 0.0, 0.1, 0.0, 0.0))
+    assert one.learned is None and "1 finished `MLP-2` seed(s)" in one.reason and "at least 2" in one.reason
+    assert "not decidable at this budget" in one.line()
+    assert _judge([0.2, 0.3], still=(0.0, 0.1, 0.0, 0.0, 0.1), metric="eval/success", scale=1.0,
+                  random=(0.0, 0.0, 0.1, 0.0, 0.0)).learned is not None
+
+
 def test_unmeasurable_checks_say_why_and_are_not_decidable():
     none = floor.judge(floor.Check("figure3", "gym:Ant-v5", "SAC", "eval/return", 600, (), None), None)
     assert none.learned is None and "no finished `SAC` run" in none.reason
