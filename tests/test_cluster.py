@@ -283,7 +283,7 @@ def stored_steps(root: Path, h: str) -> dict[Path, int]:
     return out
 
 
-@pytest.mark.slow
+@pytest.mark.veryslow  # long; the --storage resume stays in the default run (killed driver, below)
 def test_sweep_survives_losing_a_node_and_resumes_its_trial_from_shared_storage(tmp_path, scope):
     from mlflow.tracking import MlflowClient
 

@@ -947,7 +947,7 @@ def test_nan_fault_against_a_tracking_server(tmp_path, scope):
 
 # ---- 8. the store's disk fills mid-run: a clear error now, the run resumed by the next reproduce -------------
 @needs_mount
-@pytest.mark.slow
+@pytest.mark.veryslow  # long; the checkpoint disk-full test stays in the default run
 def test_store_disk_full_mid_run_then_resumed(tmp_path, scope, tmpfs):
     """The SQLite store's filesystem fills after the first checkpoint: the sweep ends with the error named and
     exit 1; the run the store could not even mark FAILED is RUNNING, and the next `reproduce` (space freed)
@@ -1049,7 +1049,7 @@ sys.meta_path.insert(0, _Hook())
 """
 
 
-@pytest.mark.slow
+@pytest.mark.veryslow  # long; test_crash_status covers both paths through a real store in the default run
 def test_a_crash_in_training_is_killed_not_failed_and_the_next_sweep_resumes_it(tmp_path, scope):
     """An exception in training (injected after the first checkpoint): the trial's runs end KILLED with
     `crash_reason`, never FAILED; `reproduce` names them and exits 1. The same command again resumes them from
@@ -1138,7 +1138,7 @@ def test_dry_run_of_a_custom_experiments_dir(tmp_path, capfd):
 
 
 # ---- checkpoints belong to a store -------------------------------------------------------------------------------
-@pytest.mark.slow
+@pytest.mark.veryslow  # long: run with -m veryslow
 def test_a_fresh_store_finishes_every_run_whatever_checkpoints_the_results_folder_holds(tmp_path, scope):
     """A smoke sweep into store A, then the same command into a fresh store B whose checkpoint folder holds copies
     of A's checkpoints (naming A's runs, as every trial met them before checkpoints were keyed by store): B

@@ -38,7 +38,7 @@ def test_ddpg_her_d2rl_learns_fetch_reach(capsys):
     assert max(curve) >= 0.9 and min(curve[-2:]) >= 0.8, curve
 
 
-@pytest.mark.slow
+@pytest.mark.veryslow  # the suite's longest; DDPG+HER's Reach test (Figure 7's agent) stays in the default run
 def test_sac_her_d2rl_learns_fetch_reach(capsys):
     curve = _success("sac_her", 4000, capsys, start_steps=500)
     assert curve[0] <= 0.2

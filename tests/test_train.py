@@ -208,7 +208,8 @@ def test_dmc_states_smoke(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo,precision", [("sac", "fp32"), ("td3", "fp32"),
+@pytest.mark.parametrize("algo,precision", [("sac", "fp32"),
+                                            pytest.param("td3", "fp32", marks=pytest.mark.veryslow),
                                             pytest.param("sac", "bf16", marks=pytest.mark.veryslow)])
 def test_learns_pendulum(algo, precision, tmp_path):
     """D2RL-4 beats a random policy (about -1200) by a clear margin: mean eval return > -400 in 10k steps."""
