@@ -1,0 +1,52 @@
+"""The bench scripts' own arithmetic: what they print must be what they claim to measure."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+BENCH = Path(__file__).resolve().parent.parent / "bench"
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_her_replay_stats_counts_the_episodes_whose_goal_moved():
+    stats = _load("her_replay_stats")
+    ag = np.zeros((2, 4 * 5, 3))  # 2 members, 4 episodes of 5 transitions
+    ag[0, 5 + 3, 0] = 0.02   # member 0, episode 1: the object moves 2 cm
+    ag[0, 15 + 1, 2] = 0.005  # episode 3: 5 mm, under the 1 cm bar
+    ag[1, 10:15, 1] = 0.3    # member 1, episode 2: displaced from its first step on: never moved within it
+    ag[1, 14, 1] = 0.5       # ... until its last step, 20 cm on
+    assert stats.moved_fractions(ag, 5, 0.01, 2) == [[0.5, 0.0], [0.0, 0.5]]
+    assert stats.moved_fractions(ag, 5, 0.001, 1) == [[0.5], [0.25]]
+
+
+def test_fidelity_detectable_shift_grows_as_seeds_shrink():
+    fid = _load("fidelity_sb3")
+    many, few = fid.detectable_shift(5, 2, trials=60), fid.detectable_shift(3, 1, trials=60)
+    assert many is not None and (few is None or few > many)
+    assert fid.family_id("HalfCheetah-v5") == "gym:HalfCheetah-v5" and fid.is_dmc("dmc:walker-walk")
+
+
+def test_the_dmc_adapter_is_seeded_and_ends_by_truncation():
+    fid = _load("fidelity_sb3")
+    a, b = fid.DMCGym("cartpole-swingup", 3), fid.DMCGym("cartpole-swingup", 3)
+    oa, ob = a.reset()[0], b.reset()[0]
+    assert oa.shape == a.observation_space.shape and np.array_equal(oa, ob)
+    steps, trunc = 0, False
+    while not trunc:
+        _, r, term, trunc, _ = a.step(np.zeros(a.action_space.shape))
+        assert not term and 0.0 <= r <= 1.0
+        steps += 1
+    assert steps == 1000
+    other = fid.DMCGym("cartpole-swingup", 4).reset()[0]
+    assert not np.array_equal(oa, other)
+    for env in (a, b):
+        env.close()
