@@ -59,13 +59,19 @@ profiles:
     start_steps: null
   paper100k:
     note: >-
-      The two Fetch tasks of the paper's figure that one worker can solve on 2 CPU cores: Push and PickAndPlace,
+      The two Fetch tasks of the paper's figure short enough for 2 CPU cores: Push and PickAndPlace,
       the baseline (HER's 3 x 256) against D2RL-4 at HER's width 256, 5 packed seeds, HER's single-worker
       schedule (40 updates after every 2 episodes), 100,000 environment steps (2,000 episodes), 10 evaluation
       points of 10 episodes on eval/success; Push runs on to 300,000 steps (6,000 episodes), to the point where
-      the baseline's success levels off. Public single-worker DDPG+HER reports on Push disagree: a maintainer's run
-      in github.com/openai/baselines/issues/591 is at 0.89 test success after 1,000 episodes (50,000 steps);
-      others report no success after 18 epochs (90,000 steps) with one process; our seed 0 stood at 0.2 at 100,000 steps. Deviations from
+      the baseline's success levels off. No public report we found solves Push with one worker within these steps:
+      the maintainer's run in github.com/openai/baselines/issues/591 that stands at 0.89 test success at "1,000
+      episodes" was started with --num_cpu 19 (its success rates are means over 19 workers, 0.8947 = 17/19, and its
+      episode count is one worker's: about 950,000 steps in all), and the "solved in 50,000-75,000 steps"
+      reports in github.com/openai/baselines/issues/1040 and /1084 count one worker's steps of 16-19 worker runs.
+      With one process, reports find no success: 0.0 through 18 epochs in github.com/sush1996/DDPG_Fetch/issues/1,
+      "does not work at all" on FetchPush-v1 in github.com/TianhongDai/hindsight-experience-replay/issues/19 (2
+      and 4 processes work), improving only after about 50 epochs on gymnasium-robotics' PickAndPlace in
+      github.com/akazemipour/DDPG-HER/issues/7. Our seed 0: 0.0 at 300,000 steps, at most 0.2 after 100,000. Deviations from
       the paper: one worker (HER's paper used many), 100,000 steps (Push 300,000), not the paper's x-axis; Fetch
       Slide left out (about 1M steps with one worker).
     envs: [fetch:FetchPush-v4, fetch:FetchPickAndPlace-v4]
