@@ -82,6 +82,22 @@ profiles:
     eval_every: 10000
     eval_episodes: 10
     start_steps: null
+  workers4:
+    note: >-
+      A check of the baseline, not a paper budget: is the single-worker failure on Push (paper100k) the worker
+      count? openai/baselines' her with 4 MPI workers, emulated in one process: each worker collects 2 episodes a
+      cycle, feeds the shared normaliser, and the 40 updates a cycle average the workers' gradients of 256
+      samples each, so one process with 8 episodes a cycle and batches of 4 x 256 takes the same steps (one
+      replay where baselines keeps one per worker). 400,000 environment steps in all, 100,000 a worker (20 of
+      baselines' one-worker epochs); the baseline and D2RL-4 on Push, seed 0, 20 evaluation points of 10 episodes.
+    envs: [fetch:FetchPush-v4]
+    steps: 400000
+    seeds: [0]
+    width: 256
+    eval_every: 20000
+    eval_episodes: 10
+    start_steps: null
+    hp: {ddpg_her: {episodes_per_cycle: 8, batch_size: 1024}}
   smoke:
     note: "plumbing check only"
     steps: 600
