@@ -13,6 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from analysis.savefig import save  # noqa: E402
 from analysis.select import budget, env_label  # noqa: E402
@@ -30,6 +31,14 @@ METRIC_LABELS = {
     "perf/sps": "environment steps per second",
 }
 STEPS_LABEL = "environment steps"
+
+
+def steps_tick(x: float, _pos: object = None) -> str:
+    """A step count as the paper writes it (100K, 1M): six-digit tick labels run into each other."""
+    for scale, suffix in ((1e6, "M"), (1e3, "K")):
+        if abs(x) >= scale:
+            return f"{x / scale:g}{suffix}"
+    return f"{x:g}"
 
 
 def metric_label(metric: str) -> str:
@@ -145,6 +154,7 @@ def draw_figure(sel: pd.DataFrame, artifact: Any, metric: str | None = None, sou
                     color="gray", fontsize=8)
         ax.set_title(textwrap.fill(title, width=50), fontsize=10)  # long panel titles must not run into the next
         ax.set_xlabel(STEPS_LABEL)
+        ax.xaxis.set_major_formatter(FuncFormatter(steps_tick))
         ax.set_ylabel(metric_label(panel_metrics[i]))
         if metric_label(panel_metrics[i]) == "success rate":  # a rate: the whole [0, 1] range, so 0 reads as 0
             ax.set_ylim(-0.05, 1.05)

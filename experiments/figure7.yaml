@@ -60,7 +60,7 @@ profiles:
   paper100k:
     note: >-
       The two Fetch tasks of the paper's figure short enough for 2 CPU cores: Push and PickAndPlace,
-      the baseline (HER's 3 x 256) against D2RL-4 at HER's width 256, 5 packed seeds, HER's single-worker
+      the baseline (HER's 3 x 256) against D2RL-4 at HER's width 256, seed 0 only, HER's single-worker
       schedule (40 updates after every 2 episodes), 100,000 environment steps (2,000 episodes), 10 evaluation
       points of 10 episodes on eval/success; Push runs on to 300,000 steps (6,000 episodes), to the point where
       the baseline's success levels off. No public report we found solves Push with one worker within these steps:
@@ -71,28 +71,35 @@ profiles:
       With one process, reports find no success: 0.0 through 18 epochs in github.com/sush1996/DDPG_Fetch/issues/1,
       "does not work at all" on FetchPush-v1 in github.com/TianhongDai/hindsight-experience-replay/issues/19 (2
       and 4 processes work), improving only after about 50 epochs on gymnasium-robotics' PickAndPlace in
-      github.com/akazemipour/DDPG-HER/issues/7. Our seed 0: 0.0 at 300,000 steps, at most 0.2 after 100,000. Deviations from
+      github.com/akazemipour/DDPG-HER/issues/7. Our seed 0: 0.0 at 300,000 steps, at most 0.2 after 100,000,
+      as an independent reference (bench/her_reference.py) on the same seed. With 4 workers' schedule the same
+      baseline and seed solve Push (profile workers4), so the failure is the schedule's, and seeds 1-4 were
+      left out here: at one worker the baseline cannot pass the floor within these steps, and claim 9 is
+      decided in workers4 instead. Deviations from
       the paper: one worker (HER's paper used many), 100,000 steps (Push 300,000), not the paper's x-axis; Fetch
       Slide left out (about 1M steps with one worker).
     envs: [fetch:FetchPush-v4, fetch:FetchPickAndPlace-v4]
     steps: 100000
     env_steps: {fetch:FetchPush-v4: 300000}
-    seeds: [0, 1, 2, 3, 4]
+    seeds: [0]
     width: 256
     eval_every: 10000
     eval_episodes: 10
     start_steps: null
   workers4:
     note: >-
-      A check of the baseline, not a paper budget: is the single-worker failure on Push (paper100k) the worker
-      count? openai/baselines' her with 4 MPI workers, emulated in one process: each worker collects 2 episodes a
+      Figure 7 where its baseline learns, on the one task that 2 cores afford at that schedule: openai/baselines'
+      her with 4 MPI workers, emulated in one process (one worker fails on Push: profile paper100k): each worker collects 2 episodes a
       cycle, feeds the shared normaliser, and the 40 updates a cycle average the workers' gradients of 256
       samples each, so one process with 8 episodes a cycle and batches of 4 x 256 takes the same steps (one
       replay where baselines keeps one per worker). 400,000 environment steps in all, 100,000 a worker (20 of
-      baselines' one-worker epochs); the baseline and D2RL-4 on Push, seed 0, 20 evaluation points of 10 episodes.
+      baselines' one-worker epochs); the baseline and D2RL-4 on Push, 5 seeds, 20 evaluation points of 10 episodes.
+      The baseline's seed 0 reaches 1.0 test success at 320,000 steps (0.0 at one worker's 300,000), so this is
+      where claim 9 is decided. Deviations from the paper: 4 workers, not HER's 19 or the paper's unstated
+      count; Push only (PickAndPlace and Slide left for more compute); 400,000 steps.
     envs: [fetch:FetchPush-v4]
     steps: 400000
-    seeds: [0]
+    seeds: [0, 1, 2, 3, 4]
     width: 256
     eval_every: 20000
     eval_episodes: 10

@@ -161,6 +161,11 @@ def test_figure_files_and_curve_alignment(tmp_path):
     assert budget(sel).seeds == (0, 1, 2)
 
 
+def test_step_ticks_read_as_the_paper_writes_them():
+    assert [figures.steps_tick(x) for x in (0, 500, 20_000, 100_000, 250_000, 1_000_000, 1_500_000)] == [
+        "0", "500", "20K", "100K", "250K", "1M", "1.5M"]
+
+
 # ---- statistics and claims --------------------------------------------------------------------
 def test_rliable_iqm_and_poi():
     art = FakeArtifact("figure9", "figure")

@@ -18,8 +18,8 @@ REQUIRED_PROFILES = ("paper", "quick", "smoke")
 """Every artifact that trains declares these."""
 OPTIONAL_PROFILES = ("evidence", "paper100k", "workers4")
 """Declared per artifact where needed: `evidence` (what 2 cores afford), `paper100k` (the paper's 100K score step
-on the cells where its effects are largest), `workers4` (HER's 4-worker schedule, emulated in one process, as a
-check of the baseline); a file without them still loads."""
+on the cells where its effects are largest), `workers4` (HER's 4-worker schedule, emulated in one process, where
+one worker's fails); a file without them still loads."""
 PROFILES = REQUIRED_PROFILES + OPTIONAL_PROFILES
 """Every profile name a file may declare and `--profile` may ask for."""
 PROFILE_KEYS = (
