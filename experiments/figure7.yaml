@@ -88,15 +88,15 @@ profiles:
     start_steps: null
   workers4:
     note: >-
-      Figure 7 where its baseline learns, on the one task that 2 cores afford at that schedule: openai/baselines'
-      her with 4 MPI workers, emulated in one process (one worker fails on Push: profile paper100k): each worker collects 2 episodes a
-      cycle, feeds the shared normaliser, and the 40 updates a cycle average the workers' gradients of 256
+      Figure 7 where its baseline learns, on the one task that 2 cores afford at that schedule (one worker fails
+      on Push: profile paper100k): openai/baselines' her with 4 MPI workers, emulated in one process. Each
+      worker collects 2 episodes a cycle, feeds the shared normaliser, and the 40 updates a cycle average the workers' gradients of 256
       samples each, so one process with 8 episodes a cycle and batches of 4 x 256 takes the same steps (one
       replay where baselines keeps one per worker). 400,000 environment steps in all, 100,000 a worker (20 of
       baselines' one-worker epochs); the baseline and D2RL-4 on Push, 5 seeds, 20 evaluation points of 10 episodes.
       The baseline's seed 0 reaches 1.0 test success at 320,000 steps (0.0 at one worker's 300,000), so this is
-      where claim 9 is decided. Deviations from the paper: 4 workers, not HER's 19 or the paper's unstated
-      count; Push only (PickAndPlace and Slide left for more compute); 400,000 steps.
+      where claim 9 is decided. Deviations from the paper: 4 workers, not the 19 of openai/baselines' published
+      Fetch runs or the paper's unstated count; Push only (PickAndPlace and Slide left for more compute); 400,000 steps.
     envs: [fetch:FetchPush-v4]
     steps: 400000
     seeds: [0, 1, 2, 3, 4]
