@@ -398,7 +398,10 @@ def with_failures(scores: pd.DataFrame, failed: pd.DataFrame | None, step: int |
                 rows.loc[i, ["step", "value", "failed"]] = [before[-1][0], before[-1][1], False]
     rows = rows[~rows.set_index(["variant", "env", "seed"]).index.isin(
         sc.set_index(["variant", "env", "seed"]).index)]
-    out = pd.concat([sc, rows], ignore_index=True) if not sc.empty else rows.reset_index(drop=True)
+    # all-NA columns (a step of None, an env with no score) are left out of the concatenation so that the dtypes
+    # come from the scores (pandas is deprecating the exclusion it does today); their cells come back as NaN
+    out = (pd.concat([sc, rows.dropna(axis=1, how="all")], ignore_index=True) if not sc.empty
+           else rows.reset_index(drop=True))
     return out[SCORE_COLUMNS].sort_values(["variant", "env", "seed"]).reset_index(drop=True)
 
 

@@ -161,11 +161,12 @@ def test_papers_initialisations():
             fan_in = layer.weight.shape[1]
             sd = float(layer.weight.detach().std())
             assert abs(sd - math.sqrt(2 / fan_in)) < 0.05 * math.sqrt(2 / fan_in)  # He: variance 2 / fan_in
-            assert float(layer.weight.abs().max()) <= 2 * math.sqrt(2 / fan_in) / 0.8796 + 1e-6  # truncated at 2 sd
+            bound = 2 * math.sqrt(2 / fan_in) / 0.8796 + 1e-6  # truncated at 2 sd
+            assert float(layer.weight.detach().abs().max()) <= bound
     for net in (s, b):
         for name, p in net.named_parameters():
             if name.endswith("bias"):
-                assert float(p.abs().max()) == 0, name
+                assert float(p.detach().abs().max()) == 0, name
             elif "norm" in name:
                 assert torch.equal(p, torch.ones_like(p)), name
 
