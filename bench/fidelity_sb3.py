@@ -294,7 +294,9 @@ def detectable_shift(n: int, envs: int, trials: int = TRIALS, power: float = POW
     return None
 
 
-def report(out: Path, a: argparse.Namespace) -> Path:
+def report(out: Path, a: argparse.Namespace, files: list[Path]) -> Path:
+    """Write ``out``/README.md and curves.png from ``files``, the runs this command planned: any other curve in
+    the folder (another env, seed or depth) stays out of the table and the verdict."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -302,8 +304,10 @@ def report(out: Path, a: argparse.Namespace) -> Path:
     import pandas as pd
 
     from analysis.stats import poi_interval
+    from d2rl.config import parse_seeds
 
-    df = pd.concat([pd.read_csv(p) for p in sorted((out / "curves").glob("*.csv"))], ignore_index=True)
+    df = pd.concat([pd.read_csv(p) for p in files], ignore_index=True)
+    df = df[df["seed"].isin(list(parse_seeds(a.seeds)))]  # a packed file may hold more seeds than asked for
     final = df[df["step"] == df.groupby("env")["step"].transform("max")]
     envs_ = sorted(final["env"].unique())
     algo = a.algo.upper()
@@ -442,7 +446,7 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         print(f"report not written: {len(missing)} runs still to do ({', '.join(missing)})")
         return 1
-    print(f"wrote {report(out, a)}")
+    print(f"wrote {report(out, a, [j[3] for j in jobs])}")
     return 0
 
 

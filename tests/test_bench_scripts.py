@@ -50,3 +50,30 @@ def test_the_dmc_adapter_is_seeded_and_ends_by_truncation():
     assert not np.array_equal(oa, other)
     for env in (a, b):
         env.close()
+
+
+def test_fidelity_report_reads_only_the_runs_its_command_planned(tmp_path):
+    """A curve left in the folder by another command (another env, a seed not asked for) must not reach the
+    table or the verdict: a Walker2d-only report once printed HalfCheetah and Hopper rows beside it."""
+    import pandas as pd
+
+    fid = _load("fidelity_sb3")
+    curves = tmp_path / "curves"
+    curves.mkdir()
+
+    def run(impl, env, seed, final):
+        rows = [(impl, env, seed, step, final * step / 10) for step in (5, 10)]
+        pd.DataFrame(rows, columns=["impl", "env", "seed", "step", "return"]).to_csv(
+            curves / f"{impl}-{env}-s{seed}.csv", index=False)
+
+    for seed in (0, 1):
+        run("d2rl", "HalfCheetah-v5", seed, 1000.0 + seed)
+        run("sb3", "HalfCheetah-v5", seed, 1100.0 + seed)
+    run("sb3", "HalfCheetah-v5", 2, 1e6)  # a seed outside --seeds 0-1
+    run("sb3", "Hopper-v5", 0, 5.0)       # another env's run, its partner missing
+    rc = fid.main(["--algo", "td3", "--envs", "HalfCheetah-v5", "--seeds", "0-1", "--no-pack", "--steps", "10",
+                   "--eval-every", "5", "--report-only", "--out", str(tmp_path)])
+    text = (tmp_path / "README.md").read_text()
+    assert rc == 0 and "Hopper" not in text and "nan" not in text
+    assert "| HalfCheetah-v5 | 1000 ± 1 | 1100 ± 1 | 2 | 0.00" in text
+    assert "Verdict on HalfCheetah-v5: ours is not worse" in text  # 2 seeds a side cannot exclude 0.5
