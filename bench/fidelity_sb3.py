@@ -341,7 +341,8 @@ def report(out: Path, a: argparse.Namespace, files: list[Path]) -> Path:
         means = ("— | —" if env == "both"
                  else " | ".join(f"{x[i][0].mean():.0f} ± {x[i][0].std(ddof=1):.0f}" for i in (OURS, SB3)))
         lines.append(f"| {env} | {means} | {min(map(len, x[OURS]))} | {iv.point:.2f} [{lo:.2f}, {hi:.2f}] |")
-    verdict = ("not worse: the interval contains or lies above 0.5" if hi >= 0.5
+    verdict = ("undecided: the interval is not defined" if not np.isfinite(hi)
+               else "not worse: the interval contains or lies above 0.5" if hi >= 0.5
                else "WORSE: the interval lies below 0.5")
     n_seeds = min(min(map(len, x[OURS])), min(map(len, x[SB3])))
     shift = detectable_shift(n_seeds, len(envs_))
