@@ -170,7 +170,8 @@ def _command(a: argparse.Namespace) -> str:
     flags = [("--algo", a.algo, "sac"), ("--arch", a.arch, "mlp"), ("--depth", a.depth, 2),
              ("--envs", a.envs, DEFAULT_ENVS[a.algo]), ("--seeds", a.seeds, "0-4"), ("--steps", a.steps, 50_000),
              ("--start-steps", a.start_steps, 10_000), ("--eval-every", a.eval_every, 5_000)]
-    return " ".join(["python bench/fidelity_sb3.py", *(f"{f} {v}" for f, v, d in flags if v != d)])
+    return " ".join(["python bench/fidelity_sb3.py", *(f"{f} {v}" for f, v, d in flags if v != d),
+                     *(["--no-pack"] if a.no_pack else [])])
 
 
 def run_ours(env: str, seeds: list[int], s: dict) -> list[tuple]:
