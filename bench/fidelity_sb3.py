@@ -341,7 +341,7 @@ def report(out: Path, a: argparse.Namespace, files: list[Path]) -> Path:
         lo, hi = iv.lo, iv.hi
         means = ("— | —" if env == "both"
                  else " | ".join(f"{x[i][0].mean():.0f} ± {x[i][0].std(ddof=1):.0f}" for i in (OURS, SB3)))
-        lines.append(f"| {env} | {means} | {min(map(len, x[OURS]))} | {iv.point:.2f} [{lo:.2f}, {hi:.2f}] |")
+        lines.append(f"| {env} | {means} | {min(map(len, x[OURS]))} | {iv.point:.2f} [{lo:.3f}, {hi:.3f}] |")
     verdict = ("undecided: the interval is not defined" if not np.isfinite(hi)
                else "not worse: the interval contains or lies above 0.5" if hi >= 0.5
                else "WORSE: the interval lies below 0.5")
@@ -351,7 +351,7 @@ def report(out: Path, a: argparse.Namespace, files: list[Path]) -> Path:
            else f"more than {SHIFTS[-1]:.0f} seed-to-seed SDs")
     differences = DIFFERENCES[a.algo] + (DMC_DIFFERENCES if all(map(is_dmc, envs_)) else [])
     where = "the one environment" if len(envs_) == 1 else f"each of {len(envs_)} environments"
-    over = envs_[0] if len(envs_) == 1 else f"all {len(envs_)} environments"
+    over = envs_[0] if len(envs_) == 1 else "both environments" if len(envs_) == 2 else f"all {len(envs_)} environments"
     lines += ["", f"Verdict on {over}: ours is {verdict}.", "",
               f"What this test can see: it calls ours worse only when the interval lies below 0.5. At {n_seeds} seeds "
               f"in {where} it does so in {POWER:.0%} of samples once SB3's final returns "

@@ -95,7 +95,7 @@ profiles:
       replay where baselines keeps one per worker). 400,000 environment steps in all, 100,000 a worker (20 of
       baselines' one-worker epochs); the baseline and D2RL-4 on Push, 5 seeds, 20 evaluation points of 10 episodes.
       The baseline's seed 0 reaches 1.0 test success at 320,000 steps (0.0 at one worker's 300,000), so this is
-      where claim 9 is decided. Deviations from the paper: 4 workers, not the 19 of openai/baselines' published
+      where claim 9 is to be decided. Deviations from the paper: 4 workers, not the 19 of openai/baselines' published
       Fetch runs or the paper's unstated count; Push only (PickAndPlace and Slide left for more compute); 400,000 steps.
     envs: [fetch:FetchPush-v4]
     steps: 400000
