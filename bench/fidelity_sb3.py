@@ -165,13 +165,27 @@ def _net(a: argparse.Namespace) -> str:
     return f"{'MLP' if a.arch == 'mlp' else a.arch.upper() if a.arch == 'd2rl' else a.arch} {a.depth} x 256"
 
 
-def _command(a: argparse.Namespace) -> str:
-    """The command that made the curves: every setting away from its default, in the parser's order."""
+def default_out(a: argparse.Namespace) -> Path:
+    """The report folder when `--out` is not given: one per algorithm and suite, a subfolder per non-MLP trunk."""
+    dmc = all(is_dmc(e) for e in a.envs.split(","))
+    base = DMC_OUT[a.algo] if dmc else OUT[a.algo]
+    return base / ("" if (a.arch, a.depth) == ("mlp", 2) else f"{a.arch}-{a.depth}")
+
+
+def _command(a: argparse.Namespace, out: Path) -> str:
+    """The command that made the curves: every setting away from its default, in the parser's order, and the
+    folder when it is not the default one (a report elsewhere must say where its command writes)."""
     flags = [("--algo", a.algo, "sac"), ("--arch", a.arch, "mlp"), ("--depth", a.depth, 2),
              ("--envs", a.envs, DEFAULT_ENVS[a.algo]), ("--seeds", a.seeds, "0-4"), ("--steps", a.steps, 50_000),
              ("--start-steps", a.start_steps, 10_000), ("--eval-every", a.eval_every, 5_000)]
     return " ".join(["python bench/fidelity_sb3.py", *(f"{f} {v}" for f, v, d in flags if v != d),
-                     *(["--no-pack"] if a.no_pack else [])])
+                     *(["--no-pack"] if a.no_pack else []),
+                     *([f"--out {_shown(out)}"] if out.resolve() != default_out(a).resolve() else [])])
+
+
+def _shown(path: Path) -> str:
+    """A path inside the repository relative to its root (what a user's clone has), any other as given."""
+    return str(path.resolve().relative_to(ROOT)) if path.resolve().is_relative_to(ROOT) else str(path)
 
 
 def run_ours(env: str, seeds: list[int], s: dict) -> list[tuple]:
@@ -327,7 +341,7 @@ def report(out: Path, a: argparse.Namespace, files: list[Path]) -> Path:
              f"Budget: {a.steps:,} environment steps per run, seeds {a.seeds}, {_net(a)}, "
              f"{a.start_steps:,} uniform-random steps without updates, then one update per step; 10 deterministic "
              f"evaluation episodes every {a.eval_every:,} steps on the same seeded environments. "
-             f"Command: `{_command(a)}` "
+             f"Command: `{_command(a, out)}` "
              "(see its docstring for every setting).", "",
              f"SB3 configured as ours: {sb3_as_ours}. "
              f"SB3's own defaults: {SB3_DEFAULTS[a.algo]}.", "",
@@ -426,8 +440,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--envs {a.envs!r} mixes DM Control with Gymnasium tasks; compare one suite at a time")
     if all(dmc) and a.algo not in DMC_OUT:
         p.error(f"--algo {a.algo!r} has no DM Control check; valid on dmc: {', '.join(DMC_OUT)}")
-    base = DMC_OUT[a.algo] if all(dmc) else OUT[a.algo]
-    out = Path(a.out) if a.out else base / ("" if (a.arch, a.depth) == ("mlp", 2) else f"{a.arch}-{a.depth}")
+    out = Path(a.out) if a.out else default_out(a)
     (out / "curves").mkdir(parents=True, exist_ok=True)
     jobs = []
     for env in env_list:

@@ -76,6 +76,6 @@ def test_fidelity_report_reads_only_the_runs_its_command_planned(tmp_path):
     text = (tmp_path / "README.md").read_text()
     assert rc == 0 and "Hopper" not in text and "nan" not in text
     assert ("`python bench/fidelity_sb3.py --algo td3 --envs HalfCheetah-v5 --seeds 0-1 --steps 10 --eval-every 5 "
-            "--no-pack`") in text  # the command that repeats these runs
+            f"--no-pack --out {tmp_path}`") in text  # the command that repeats these runs, writing where they are
     assert "| HalfCheetah-v5 | 1000 ± 1 | 1100 ± 1 | 2 | 0.00" in text
     assert "Verdict on HalfCheetah-v5: ours is not worse" in text  # 2 seeds a side cannot exclude 0.5
