@@ -1,4 +1,5 @@
-"""Our TD3 update, step for step, against Stable-Baselines3's TD3.train on the same weights and batches."""
+"""Our TD3 against Stable-Baselines3 piece by piece: the update on the same weights and batches, the loop on
+the same actions."""
 
 from __future__ import annotations
 
@@ -75,3 +76,40 @@ def test_td3_update_matches_sb3_train_on_the_same_weights_and_batches():
     for i in range(2):
         assert _gap(ours.q.net, i, theirs.critic.q_networks[i]) < 1e-5
         assert _gap(ours.q_target.net, i, theirs.critic_target.q_networks[i]) < 1e-5
+
+
+def test_our_loop_stores_the_transitions_sb3_stores_for_the_same_actions(monkeypatch):
+    """Same env, seed and actions (300 uniform-random steps of Hopper, whose episodes end by falling): our loop
+    and SB3's collect_rollouts put the same observations, rewards, episode-final observations and `done`
+    (terminated, not truncated) in the replay. With the update check above this leaves only the random draws."""
+    from stable_baselines3 import TD3 as SB3TD3
+
+    from d2rl import envs
+    from d2rl.replay import ReplayBuffer
+    from d2rl.tracking import MemorySink
+    from d2rl.train import train
+
+    steps, seen = 300, []
+    add = ReplayBuffer.add
+
+    def recording_add(self, obs, act, rew, next_obs, done, first=None):
+        seen.append([t[0].numpy().copy() for t in (obs, act, rew, next_obs, done)])
+        add(self, obs, act, rew, next_obs, done, first)
+
+    monkeypatch.setattr(ReplayBuffer, "add", recording_add)
+    cfg = RunConfig(algo="td3", env="gym:Hopper-v5", seeds=(0,), steps=steps, eval_every=steps, eval_episodes=1,
+                    policy_width=8, q_width=8).replace(hp={"start_steps": steps})
+    train(cfg, MemorySink(), progress=False)
+    ours = [np.stack(col) for col in zip(*seen, strict=True)]
+    assert len(seen) == steps and ours[4].sum() >= 3  # several episodes ended by termination
+
+    model = SB3TD3("MlpPolicy", envs.make("gym:Hopper-v5", seed=0), learning_starts=steps, seed=0,
+                   policy_kwargs={"net_arch": [8, 8]}, device="cpu")
+    actions = iter(ours[1])
+    model._sample_action = lambda *a, **k: (lambda x: (x[None], x[None]))(next(actions))
+    model.learn(total_timesteps=steps)
+    rb = model.replay_buffer
+    theirs = [rb.observations[:steps, 0], rb.actions[:steps, 0], rb.rewards[:steps, 0],
+              rb.next_observations[:steps, 0], rb.dones[:steps, 0] * (1 - rb.timeouts[:steps, 0])]
+    for name, a, b in zip(("obs", "act", "rew", "next_obs", "done"), ours, theirs, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6, err_msg=name)
