@@ -71,6 +71,7 @@ def test_td3_update_matches_sb3_train_on_the_same_weights_and_batches():
 
     moved = max((w - w0).abs().max().item() for (w, _), w0 in zip(_ours_linears(ours.actor.net, 0), start))
     assert moved > 1e-4  # the actor did learn: the agreement below is not of two idle nets
+    theirs.env.close()
     assert _gap(ours.actor.net, 0, theirs.actor.mu) < 1e-5
     assert _gap(ours.actor_target.net, 0, theirs.actor_target.mu) < 1e-5
     for i in range(2):
@@ -108,6 +109,7 @@ def test_our_loop_stores_the_transitions_sb3_stores_for_the_same_actions(monkeyp
     actions = iter(ours[1])
     model._sample_action = lambda *a, **k: (lambda x: (x[None], x[None]))(next(actions))
     model.learn(total_timesteps=steps)
+    model.env.close()
     rb = model.replay_buffer
     theirs = [rb.observations[:steps, 0], rb.actions[:steps, 0], rb.rewards[:steps, 0],
               rb.next_observations[:steps, 0], rb.dones[:steps, 0] * (1 - rb.timeouts[:steps, 0])]
