@@ -37,18 +37,19 @@ def _gap(ours, member: int, theirs: torch.nn.Module) -> float:
 
 
 def test_td3_update_matches_sb3_train_on_the_same_weights_and_batches():
-    """Critic and actor losses, the policy delay, both targets and Adam: after 6 updates (3 actor steps) every
-    weight agrees with SB3's to float rounding. Target smoothing noise is off on both sides (each draws its own)."""
+    """Target smoothing, critic and actor losses, the policy delay, both targets and Adam: after 6 updates (3 actor
+    steps) every weight agrees with SB3's to float rounding. Both sides get the same smoothing noise: SB3 draws it
+    from torch's global generator, seeded before each update, and ours is handed the same draw in its units."""
     from stable_baselines3 import TD3 as SB3TD3
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
     torch.manual_seed(0)
-    ours = TD3(RunConfig(algo="td3", seeds=(0,), policy_width=WIDTH, q_width=WIDTH,
-                         hp=(("policy_noise", 0.0),)), OBS, ACT)
+    ours = TD3(RunConfig(algo="td3", seeds=(0,), policy_width=WIDTH, q_width=WIDTH), OBS, ACT)
+    sd, clip = ours.hp.policy_noise, ours.hp.noise_clip
     theirs = SB3TD3("MlpPolicy", "Pendulum-v1", learning_rate=3e-4, batch_size=BATCH, tau=0.005, gamma=0.99,
-                    policy_delay=2, target_policy_noise=0.0, policy_kwargs={"net_arch": [WIDTH, WIDTH]},
-                    device="cpu", seed=0)
+                    policy_delay=2, target_policy_noise=sd, target_noise_clip=clip,
+                    policy_kwargs={"net_arch": [WIDTH, WIDTH]}, device="cpu", seed=0)
     theirs.set_logger(configure(None, []))
     _copy(ours.actor.net, 0, theirs.actor.mu)
     for i, qnet in enumerate(theirs.critic.q_networks):
@@ -59,13 +60,17 @@ def test_td3_update_matches_sb3_train_on_the_same_weights_and_batches():
     start = [w.clone() for w, _ in _ours_linears(ours.actor.net, 0)]
 
     rng = np.random.default_rng(0)
-    for _ in range(6):
+    for i in range(6):
         b = {k: torch.as_tensor(rng.standard_normal(s), dtype=torch.float32) for k, s in
              {"obs": (BATCH, OBS), "next_obs": (BATCH, OBS), "rew": (BATCH,)}.items()}
         b["act"] = torch.as_tensor(rng.uniform(-1, 1, (BATCH, ACT)), dtype=torch.float32)
         b["done"] = torch.as_tensor(rng.random(BATCH) < 0.2, dtype=torch.float32)
         samples = ReplayBufferSamples(b["obs"], b["act"], b["next_obs"], b["done"][:, None], b["rew"][:, None], None)
         theirs.replay_buffer.sample = lambda *a, s=samples, **k: s
+        torch.manual_seed(100 + i)
+        noise = torch.empty(BATCH, ACT).normal_(0, sd)  # the draw SB3's train makes next
+        ours.noise.normal = lambda *shape, n=noise: (n / sd).reshape(1, *shape)
+        torch.manual_seed(100 + i)
         theirs.train(gradient_steps=1, batch_size=BATCH)
         ours.update({k: v.unsqueeze(0) for k, v in b.items()})
 
@@ -115,3 +120,32 @@ def test_our_loop_stores_the_transitions_sb3_stores_for_the_same_actions(monkeyp
               rb.next_observations[:steps, 0], rb.dones[:steps, 0] * (1 - rb.timeouts[:steps, 0])]
     for name, a, b in zip(("obs", "act", "rew", "next_obs", "done"), ours, theirs, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6, err_msg=name)
+
+
+def test_exploring_action_matches_sb3s_on_the_same_weights_and_noise():
+    """After the random start both act with the policy plus Gaussian noise of 0.1 max action, clipped to the
+    bounds: on the same weights and the same noise draw, our action equals the one SB3 stores (in [-1, 1])."""
+    from stable_baselines3 import TD3 as SB3TD3
+    from stable_baselines3.common.noise import ActionNoise
+
+    class Fixed(ActionNoise):
+        value = np.zeros(ACT)
+
+        def __call__(self) -> np.ndarray:
+            return self.value
+
+    ours = TD3(RunConfig(algo="td3", seeds=(0,), policy_width=WIDTH, q_width=WIDTH), OBS, ACT)
+    noise = Fixed()
+    theirs = SB3TD3("MlpPolicy", "Pendulum-v1", action_noise=noise, policy_kwargs={"net_arch": [WIDTH, WIDTH]},
+                    device="cpu", seed=0)
+    _copy(ours.actor.net, 0, theirs.actor.mu)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        obs = rng.standard_normal((1, OBS)).astype(np.float32)
+        noise.value = rng.normal(0, 0.5, ACT)  # wide, so that some actions are clipped
+        ours.noise.normal = lambda *shape: torch.as_tensor(noise.value / ours.hp.exploration_noise,
+                                                           dtype=torch.float32).reshape(1, *shape)
+        theirs._last_obs = obs
+        _, stored = theirs._sample_action(learning_starts=0, action_noise=noise)
+        np.testing.assert_allclose(ours.act(torch.as_tensor(obs), explore=True).numpy(), stored, atol=1e-6)
+    theirs.env.close()
