@@ -1,5 +1,5 @@
-"""Our TD3 against Stable-Baselines3 piece by piece: the update on the same weights and batches, the loop on
-the same actions."""
+"""Our TD3 against Stable-Baselines3 piece by piece: the update on the same weights and batches, the exploring action
+on the same noise, the loop on the same actions."""
 
 from __future__ import annotations
 
