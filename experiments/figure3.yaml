@@ -66,6 +66,21 @@ profiles:
     eval_every: 3000
     eval_episodes: 10
     start_steps: 5000
+  paper100k:
+    note: >-
+      Claim 2 at the paper's own width, where compute is left after Table 1 and Figure 7: SAC on HalfCheetah-v5,
+      the Gym task where the evidence profile's baseline learned within 30,000 steps, MLP-2 against D2RL-4 at
+      width 256 (the paper's), 5 seeds, 100,000 environment steps (the paper's x-axis runs to 1M), the SAC code's
+      10,000-step random start, 10 evaluation points of 10 episodes. Swept with --no-pack (one seed a trial).
+      Declared and priced (d2rl-sweep reproduce --figure 3 --profile paper100k --no-pack --dry-run: ~8.2 CPU-hours
+      by the cost model); not yet run here.
+    envs: [gym:HalfCheetah-v5]
+    steps: 100000
+    seeds: [0, 1, 2, 3, 4]
+    width: 256
+    eval_every: 10000
+    eval_episodes: 10
+    start_steps: 10000
 notes:
   - "Gymnasium -v5 tasks replace the paper's -v2 (mujoco-py). Humanoid at 1M steps is our choice."
   - "Evaluation every 10000 steps is our choice for 1M runs."
