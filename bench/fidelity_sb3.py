@@ -309,6 +309,11 @@ def detectable_shift(n: int, envs: int, trials: int = TRIALS, power: float = POW
     return None
 
 
+def _mean_sd(v: np.ndarray) -> str:
+    """Mean ± sample SD of final returns; a single seed has no SD, so it says so instead of printing nan."""
+    return f"{v.mean():.0f} ± {v.std(ddof=1):.0f}" if len(v) > 1 else f"{v.mean():.0f} (1 seed)"
+
+
 def report(out: Path, a: argparse.Namespace, files: list[Path]) -> Path:
     """Write ``out``/README.md and curves.png from ``files``, the runs this command planned: any other curve in
     the folder (another env, seed or depth) stays out of the table and the verdict."""
@@ -318,7 +323,7 @@ def report(out: Path, a: argparse.Namespace, files: list[Path]) -> Path:
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    from analysis.stats import poi_interval
+    from analysis.stats import MIN_SEEDS, poi_interval
     from d2rl.config import parse_seeds
 
     df = pd.concat([pd.read_csv(p) for p in files], ignore_index=True)
@@ -353,25 +358,30 @@ def report(out: Path, a: argparse.Namespace, files: list[Path]) -> Path:
              for impl in (OURS, SB3)}  # per implementation, one array of final returns per env
         iv = poi_interval(x[OURS], x[SB3])  # the calibrated interval the ledger decides with
         lo, hi = iv.lo, iv.hi
-        means = ("— | —" if env == "both"
-                 else " | ".join(f"{x[i][0].mean():.0f} ± {x[i][0].std(ddof=1):.0f}" for i in (OURS, SB3)))
+        means = "— | —" if env == "both" else " | ".join(_mean_sd(x[i][0]) for i in (OURS, SB3))
         lines.append(f"| {env} | {means} | {min(map(len, x[OURS]))} | {iv.point:.2f} [{lo:.3f}, {hi:.3f}] |")
-    verdict = ("undecided: the interval is not defined" if not np.isfinite(hi)
+    n_seeds = min(min(map(len, x[OURS])), min(map(len, x[SB3])))
+    verdict = (f"undecided: fewer than {MIN_SEEDS} seeds per environment, where the interval is (near) degenerate"
+               if n_seeds < MIN_SEEDS
+               else "undecided: the interval is not defined" if not np.isfinite(hi)
                else "not worse: the interval contains or lies above 0.5" if hi >= 0.5
                else "WORSE: the interval lies below 0.5")
-    n_seeds = min(min(map(len, x[OURS])), min(map(len, x[SB3])))
-    shift = detectable_shift(n_seeds, len(envs_))
-    can = (f"{shift:.2f} seed-to-seed SDs" if shift is not None
-           else f"more than {SHIFTS[-1]:.0f} seed-to-seed SDs")
     differences = DIFFERENCES[a.algo] + (DMC_DIFFERENCES if all(map(is_dmc, envs_)) else [])
     where = "the one environment" if len(envs_) == 1 else f"each of {len(envs_)} environments"
     over = envs_[0] if len(envs_) == 1 else "both environments" if len(envs_) == 2 else f"all {len(envs_)} environments"
-    lines += ["", f"Verdict on {over}: ours is {verdict}.", "",
-              f"What this test can see: it calls ours worse only when the interval lies below 0.5. At {n_seeds} seeds "
-              f"in {where} it does so in {POWER:.0%} of samples once SB3's final returns "
-              f"sit {can} above ours in every environment (normal returns, {TRIALS} simulated samples per shift, "
-              "the same interval; `detectable_shift`). A smaller gap can pass as not worse, so 'not worse' here "
-              "rules out only a gap of that size.", "",
+    if n_seeds < MIN_SEEDS:  # the ledger's rule (analysis.stats.MIN_SEEDS): no call on a degenerate interval
+        sees = (f"What this test can see: nothing yet. At {n_seeds} seed(s) a side the interval of P(ours > SB3) is "
+                f"(near) degenerate, so, as in the claims ledger, no verdict is drawn below {MIN_SEEDS} seeds.")
+    else:
+        shift = detectable_shift(n_seeds, len(envs_))
+        can = (f"{shift:.2f} seed-to-seed SDs" if shift is not None
+               else f"more than {SHIFTS[-1]:.0f} seed-to-seed SDs")
+        sees = (f"What this test can see: it calls ours worse only when the interval lies below 0.5. At {n_seeds} "
+                f"seeds in {where} it does so in {POWER:.0%} of samples once SB3's final returns sit {can} above "
+                f"ours in every environment (normal returns, {TRIALS} simulated samples per shift, the same "
+                "interval; `detectable_shift`). A smaller gap can pass as not worse, so 'not worse' here rules out "
+                "only a gap of that size.")
+    lines += ["", f"Verdict on {over}: ours is {verdict}.", "", sees, "",
               "Differences left between the two sides:", "", *(f"- {d}" for d in differences), ""]
     fig, axes = plt.subplots(1, len(envs_), figsize=(5 * len(envs_), 3.6), squeeze=False)
     for ax, env in zip(axes[0], envs_):

@@ -78,4 +78,23 @@ def test_fidelity_report_reads_only_the_runs_its_command_planned(tmp_path):
     assert ("`python bench/fidelity_sb3.py --algo td3 --envs HalfCheetah-v5 --seeds 0-1 --steps 10 --eval-every 5 "
             f"--no-pack --out {tmp_path}`") in text  # the command that repeats these runs, writing where they are
     assert "| HalfCheetah-v5 | 1000 ± 1 | 1100 ± 1 | 2 | 0.00" in text
-    assert "Verdict on HalfCheetah-v5: ours is not worse" in text  # 2 seeds a side cannot exclude 0.5
+    # 2 seeds a side: every SB3 run beats ours, yet the interval is degenerate there, so no verdict either way
+    assert "Verdict on HalfCheetah-v5: ours is undecided: fewer than 3 seeds" in text
+    assert "What this test can see: nothing yet" in text
+
+
+def test_fidelity_report_of_one_seed_prints_no_nan_and_no_verdict(tmp_path):
+    """A report written after the first seed of a seed-by-seed sweep once read '413 ± nan' and 'not worse'."""
+    import pandas as pd
+
+    fid = _load("fidelity_sb3")
+    (tmp_path / "curves").mkdir()
+    for impl, final in (("d2rl", 400.0), ("sb3", 800.0)):
+        rows = [(impl, "Hopper-v5", 0, step, final * step / 10) for step in (5, 10)]
+        pd.DataFrame(rows, columns=["impl", "env", "seed", "step", "return"]).to_csv(
+            tmp_path / "curves" / f"{impl}-Hopper-v5-s0.csv", index=False)
+    assert fid.main(["--algo", "td3", "--envs", "Hopper-v5", "--seeds", "0", "--no-pack", "--steps", "10",
+                     "--eval-every", "5", "--report-only", "--out", str(tmp_path)]) == 0
+    text = (tmp_path / "README.md").read_text()
+    assert "nan" not in text and "| Hopper-v5 | 400 (1 seed) | 800 (1 seed) | 1 |" in text
+    assert "ours is undecided: fewer than 3 seeds" in text and "not worse" not in text.split("Differences")[0]
