@@ -72,8 +72,8 @@ profiles:
       the Gym task where the evidence profile's baseline learned within 30,000 steps, MLP-2 against D2RL-4 at
       width 256 (the paper's), 5 seeds, 100,000 environment steps (the paper's x-axis runs to 1M), the SAC code's
       10,000-step random start, 10 evaluation points of 10 episodes. Swept with --no-pack (one seed a trial).
-      Declared and priced (d2rl-sweep reproduce --figure 3 --profile paper100k --no-pack --dry-run: ~8.2 CPU-hours
-      by the cost model); not yet run here.
+      Priced by d2rl-sweep reproduce --figure 3 --profile paper100k --no-pack --dry-run (~8.2 CPU-hours by the cost
+      model); swept one seed at a time (results/paper100k/README.md says what has run).
     envs: [gym:HalfCheetah-v5]
     steps: 100000
     seeds: [0, 1, 2, 3, 4]
