@@ -58,13 +58,36 @@ def run_tags(cfg: RunConfig, seed: int) -> dict[str, str]:
 
 
 def machine_kind() -> str:
-    """`<arch>-<torch CPU capability>` (e.g. `x86_64-AVX2`): one seed gives one curve on one kind of machine;
-    another kind (other MKL/oneDNN kernels) rounds differently, so a run says where it ran."""
+    """`<arch>-<torch CPU capability>-<CPU vendor and model>` (e.g. `x86_64-AVX512-AuthenticAMD-25.17`): one seed
+    gives one curve on one kind of machine; another kind rounds differently (MKL and oneDNN pick kernels by ISA
+    and by vendor: an AMD AVX-512 CPU does not repeat an Intel AVX-512 one's curves), so a run says where it ran."""
     import platform
 
     import torch
 
-    return f"{platform.machine()}-{torch.backends.cpu.get_cpu_capability()}"
+    kind = f"{platform.machine()}-{torch.backends.cpu.get_cpu_capability()}"
+    try:
+        model = cpu_model(Path("/proc/cpuinfo").read_text())
+    except OSError:  # not Linux: the architecture and kernel level are all that is known
+        model = ""
+    return f"{kind}-{model}" if model else kind
+
+
+def cpu_model(cpuinfo: str) -> str:
+    """The first processor's vendor, family and model in `/proc/cpuinfo`'s text (`AuthenticAMD-25.17`), or an
+    ARM core's implementer and part (`0x41-0xd0c`); empty when it names neither."""
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        if not line.strip() and fields:
+            break  # the end of the first processor's block
+        key, sep, value = line.partition(":")
+        if sep:
+            fields.setdefault(key.strip(), value.strip())
+    if "vendor_id" in fields:
+        return f"{fields['vendor_id']}-{fields.get('cpu family', '?')}.{fields.get('model', '?')}"
+    if "CPU implementer" in fields:
+        return f"{fields['CPU implementer']}-{fields.get('CPU part', '?')}"
+    return ""
 
 
 def git_commit() -> str:

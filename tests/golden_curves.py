@@ -7,9 +7,11 @@ change (every recorded kind, on a machine of that kind), and say so in the commi
 losses and srank at every logged step but 0 (not the per-episode train returns, whose logging step is the training
 loop's business; nor the untrained nets' srank at step 0, which tests/test_train.py pins).
 
-Curves are kept per machine kind (`machine_kind`: architecture and torch's CPU kernel level), because a seeded
-CPU run repeats bit for bit on one kind of machine but not across kinds: MKL and oneDNN pick other kernels on an
-AVX2 CPU than on an AVX-512 one, the sums round differently, and training amplifies the difference.
+Curves are kept per machine kind (`machine_kind`: architecture, torch's CPU kernel level, CPU vendor and model),
+because a seeded CPU run repeats bit for bit on one kind of machine but not across kinds: MKL and oneDNN pick other
+kernels on an AVX2 CPU than on an AVX-512 one, and on an AMD AVX-512 CPU than on an Intel one; the sums round
+differently, and training amplifies the difference. Entries recorded before the model was part of the kind are
+keyed by vendor alone (`x86_64-AVX2-AuthenticAMD`); `recorded_kind` finds the most specific entry.
 """
 
 from __future__ import annotations
@@ -35,6 +37,13 @@ CONFIGS["curl"] = RunConfig(
     q_depth=2, policy_width=32, q_width=32, seeds=(0,), steps=480, eval_every=240, eval_episodes=1,
     srank_samples=32, hp=(("batch_size", 8), ("conv_filters", 8), ("start_steps", 10)),
 )
+
+
+def recorded_kind(data: dict, kind: str) -> str | None:
+    """The key of ``data`` that holds this machine kind's curves: the kind itself, else its vendor-level prefix
+    (`x86_64-AVX512-GenuineIntel` for `x86_64-AVX512-GenuineIntel-6.143`), else None."""
+    arch_cap_vendor = "-".join(kind.split("-")[:3])
+    return next((k for k in (kind, arch_cap_vendor) if k in data), None)
 
 
 def curves(cfg: RunConfig) -> dict[str, dict[str, list[list[float]]]]:
@@ -64,7 +73,7 @@ def curves(cfg: RunConfig) -> dict[str, dict[str, list[list[float]]]]:
 
 def main(names: list[str]) -> None:
     data = json.loads(PATH.read_text()) if PATH.exists() else {}
-    kind = data.setdefault(machine_kind(), {})
+    kind = data.setdefault(recorded_kind(data, machine_kind()) or machine_kind(), {})
     for name in names or list(CONFIGS):
         kind[name] = {"config": CONFIGS[name].to_dict(), "curves": curves(CONFIGS[name])}
         evals = kind[name]["curves"]["0"]["eval/return"]
