@@ -31,7 +31,9 @@ def _success(algo: str, steps: int, capsys, **hp) -> list[float]:
 
 @pytest.mark.slow
 def test_ddpg_her_d2rl_learns_fetch_reach(capsys):
-    curve = _success("ddpg_her", 4000, capsys)
+    # 5,000 steps: seed 0 holds 0.8 from 1,500 to 4,000 steps and reaches 1.0 at 4,500 on an AMD AVX-512 machine; on
+    # the Intel AVX-512 and AMD AVX2 ones it passed within 4,000. Each kind of CPU rounds otherwise: its own curve
+    curve = _success("ddpg_her", 5000, capsys)
     assert curve[0] <= 0.2  # it starts near random
     # reaches 0.9 (public runs: 1.0) and keeps at least 8 of 10 episodes at the last two evaluations: a single
     # episode either way (0.1) must not decide the test, random reaching is near 0.1
