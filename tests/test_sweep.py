@@ -56,6 +56,26 @@ def test_dry_run_seeds_and_no_pack(tmp_path):
     assert rc == 0 and "reuses figure4" in out and "to run: 8 trials, 8 runs" in out
 
 
+def test_variants_train_only_those_cells_with_the_grids_identities(tmp_path):
+    """`--variants MLP-8,MLP-1` plans only those cells, and each planned run has the config_hash the whole grid
+    gives it: a run trained alone is the one the figure and its claims read."""
+    rc, out, _ = _run(["--figure", "2", "--profile", "paper", "--variants", "MLP-8,MLP-1", "--dry-run"], tmp_path)
+    assert rc == 0 and "only MLP-8, MLP-1 of the profile's 5 variants" in out
+    planned = out.split("to run: ")[1].split("total to run")[0]
+    assert "to run: 2 trials, 10 runs" in out and "MLP-8" in planned and "MLP-2" not in planned
+
+    def hashes(argv):
+        plan = sweep.make_plan(_parse([*argv, "--dry-run", "--results-dir", str(tmp_path / "results")]))
+        return {identity.member_hash(u.cfg, s) for u in plan.units for s in u.cfg.seeds}
+
+    whole = hashes(["--figure", "2", "--profile", "paper"])
+    alone = hashes(["--figure", "2", "--profile", "paper", "--variants", "MLP-8,MLP-1"])
+    f2 = E.load("figure2").for_profile("paper")
+    expected = {identity.member_hash(t.cfg, s) for t in f2.trials("paper") if t.variant.label in ("MLP-8", "MLP-1")
+                for s in t.cfg.seeds}
+    assert alone == expected and alone < whole
+
+
 def test_all_dry_run_lists_refused(tmp_path):
     rc, out, _ = _run(["--all", "--profile", "smoke", "--dry-run"], tmp_path)
     assert rc == 0
@@ -85,6 +105,11 @@ def test_all_with_an_optional_profile_runs_where_declared(tmp_path):
     (["--figure", "2", "--seeds", "x"], "malformed seeds"),
     (["--figure", "2", "--max-concurrent", "0"], "--max-concurrent must be an integer >= 1"),
     (["--figure", "2", "--tracking-uri", "ftp://x"], "unsupported --tracking-uri 'ftp://x'"),
+    (["--figure", "2", "--variants", "MLP-9"],
+     "unknown --variants 'MLP-9' for figure2 (profile quick); valid choices: MLP-1, MLP-2, MLP-4, MLP-8, D2RL-4"),
+    (["--figure", "2", "--variants", "MLP-2,,MLP-8"], "malformed --variants 'MLP-2,,MLP-8'"),
+    (["--figure", "2", "--variants", "MLP-8,MLP-8"], "duplicate labels in --variants 'MLP-8,MLP-8'"),
+    (["--all", "--variants", "MLP-8"], "--variants picks variants of one artifact"),
 ])
 def test_bad_input_exit_2(tmp_path, argv, pattern):
     rc, out, err = _run([*argv, "--dry-run"], tmp_path)

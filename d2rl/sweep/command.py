@@ -33,6 +33,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     what.add_argument("--all", action="store_true", help="every artifact that can be built (lists the others)")
     p.add_argument("--profile", default="quick", help=f"budget: one of {', '.join(PROFILES)} (default quick)")
     p.add_argument("--seeds", default=None, help="replace the profile's seeds, e.g. 0,1 or 0-4")
+    p.add_argument("--variants", default=None, metavar="LABELS",
+                   help="train only these of the artifact's variants, by label, e.g. MLP-8 or SAC,SAC-D2RL "
+                        "(default: every variant the profile runs); with --table or --figure. The runs are the "
+                        "ones the whole grid would train, so their figures and claims are unchanged")
     p.add_argument("--address", default=None, help="join this Ray cluster (default: start a local one)")
     p.add_argument("--cpus", type=_int, default=None, help="CPUs of the local Ray instance (default: all)")
     p.add_argument("--max-concurrent", type=_int, default=1,

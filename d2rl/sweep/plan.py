@@ -48,6 +48,8 @@ class ArtifactPlan:
     """Runs skipped because `--finished-in` holds them FINISHED (their store is elsewhere or gone)."""
     shared: int = 0
     """Runs that another selected artifact already plans (e.g. Table 3 and Figure 4)."""
+    only: list[str] | None = None
+    """`--variants`: the variants kept of the profile's grid (None: all of them)."""
 
     @property
     def runs(self) -> int:
@@ -125,6 +127,7 @@ def make_plan(args: argparse.Namespace) -> Plan:
     if args.cpus is not None and args.cpus < 1:
         raise ConfigError(f"--cpus must be an integer >= 1, got {args.cpus!r}")
     selected = select(args)
+    labels = parse_labels(getattr(args, "variants", None), args.all)
     results = Path(args.results_dir).resolve()
     uri = args.tracking_uri or default_tracking_uri(results)
     check_uri_form(uri)
@@ -135,7 +138,7 @@ def make_plan(args: argparse.Namespace) -> Plan:
         if args.all and args.profile not in art.owner.profiles:  # --all: an optional profile runs where declared
             items.append(ArtifactPlan(art, [], missing=[f"declares no {args.profile!r} profile"]))
             continue
-        items.append(artifact_plan(art.for_profile(args.profile), args.profile, seeds))
+        items.append(artifact_plan(art.for_profile(args.profile), args.profile, seeds, labels))
     plan = Plan(args.profile, items, uri, args.experiment, results, concurrency=args.max_concurrent)
     try:
         if uri.startswith(("http://", "https://")):
@@ -163,16 +166,41 @@ def make_plan(args: argparse.Namespace) -> Plan:
     return plan
 
 
-def artifact_plan(art: Artifact, profile: str, seeds) -> ArtifactPlan:
+def parse_labels(text: str | None, all_selected: bool) -> list[str] | None:
+    """`--variants A,B` -> ["A", "B"] (None: every variant). Labels name one artifact's variants, so `--all`
+    refuses them."""
+    if text is None:
+        return None
+    labels = [s.strip() for s in text.split(",")]
+    if all_selected:
+        raise ConfigError("--variants picks variants of one artifact: give --table N or --figure N, not --all")
+    if not all(labels):
+        raise ConfigError(f"malformed --variants {text!r}: expected labels separated by commas, e.g. MLP-2,MLP-8")
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f"duplicate labels in --variants {text!r}")
+    return labels
+
+
+def artifact_plan(art: Artifact, profile: str, seeds, labels: list[str] | None = None) -> ArtifactPlan:
     """The trials of `art` that can run, the others in `unavailable` with their reasons; a bad declaration, or
-    nothing buildable, refuses the whole artifact (`missing`)."""
+    nothing buildable, refuses the whole artifact (`missing`). `labels` keeps only those variants' trials (each
+    must be one the profile runs); their configurations are the full grid's, so a run trained this way is the
+    one the whole grid would train."""
     left_out = art.unavailable(profile)
     trials = art.trials(profile, seeds)
+    if labels is not None:
+        valid = [v.label for v in art.variants]
+        unknown = [lab for lab in labels if lab not in valid]
+        if unknown:
+            raise ConfigError(f"unknown --variants {', '.join(map(repr, unknown))} for {art.name} (profile "
+                              f"{profile}); valid choices: {', '.join(valid)}")
+        trials = [t for t in trials if t.variant.label in labels]
     runnable = [t for t in trials if (t.env, t.variant.label) not in left_out]
     missing = art.errors(profile) or ([] if runnable else art.missing(profile))
     if missing:  # refused: the plan shows its whole grid
-        return ArtifactPlan(art, trials, missing=missing)
-    return ArtifactPlan(art, runnable, unavailable=left_out)
+        return ArtifactPlan(art, trials, missing=missing, only=labels)
+    return ArtifactPlan(art, runnable, unavailable={k: v for k, v in left_out.items()
+                                                    if labels is None or k[1] in labels}, only=labels)
 
 
 def refusal(plan: Plan, all_selected: bool) -> str | None:

@@ -42,6 +42,9 @@ def print_plan(plan: Plan, out=sys.stdout, detail: bool = True) -> None:
         print(f"  grid: {len(a.envs)} env(s) x {len(a.variants)} variant(s) -> {len(it.trials)} cells{left_out}, "
               f"{it.runs} runs ({n_seeds} seeds each); {full['env_steps']:,.0f} env steps, "
               f"{full['updates']:,.0f} member-updates, ~{full['cpu_s'] / 3600:.2f} CPU-hours in all", file=out)
+        if it.only is not None:
+            print(f"  --variants: only {', '.join(it.only)} of the profile's {len(a.variants)} variants (the "
+                  "others are neither trained nor counted here)", file=out)
         sized = size_lines(it.trials)
         if sized:
             print("  widths per variant (the profile's match_params / variant_widths):", file=out)
