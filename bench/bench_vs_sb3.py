@@ -31,6 +31,7 @@ def sb3_sps(start: int, steps: int, seed: int) -> float:
     import gymnasium as gym
     from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
 
     class Clock(BaseCallback):
         t0 = None
@@ -43,6 +44,7 @@ def sb3_sps(start: int, steps: int, seed: int) -> float:
     model = SAC("MlpPolicy", gym.make(ENV), learning_starts=start, batch_size=256, buffer_size=start + steps,
                 train_freq=1, gradient_steps=1, ent_coef="auto_0.1", seed=seed, device="cpu",
                 policy_kwargs={"net_arch": [256, 256]}, verbose=0)
+    model.set_logger(Logger(None, []))  # SB3's default makes an empty /tmp/SB3-<date> folder per learn()
     clock = Clock()
     model.learn(total_timesteps=start + steps, callback=clock)
     return (steps - 1) / (time.perf_counter() - clock.t0)

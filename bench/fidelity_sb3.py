@@ -286,8 +286,12 @@ def _sb3_config(s: dict, act_dim: int) -> tuple[type, Any, dict[str, Any]]:
 
 def _sb3_model(train_env, seed: int, s: dict):
     """SB3's SAC or TD3 configured as ours, on `train_env`."""
+    from stable_baselines3.common.logger import Logger
+
     cls, policy, kwargs = _sb3_config(s, train_env.action_space.shape[-1])
-    return cls(policy, train_env, seed=seed, **kwargs)
+    model = cls(policy, train_env, seed=seed, **kwargs)
+    model.set_logger(Logger(None, []))  # SB3's default makes an empty /tmp/SB3-<date> folder per learn()
+    return model
 
 
 def _lr(x: float) -> str:

@@ -60,6 +60,19 @@ def new_dirt(before: dict[str, tuple], after: dict[str, tuple]) -> list[str]:
 
 
 @pytest.fixture(scope="session", autouse=True)
+def sb3_logs_in_the_session_tmp(tmp_path_factory):
+    """SB3's `learn()` without a logger of its own makes an empty /tmp/SB3-<date> folder each time, and nothing
+    removes it: point SB3 at one folder inside pytest's own temporary directory (subprocesses inherit it)."""
+    before = os.environ.get("SB3_LOGDIR")
+    os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3-logs"))
+    yield
+    if before is None:
+        os.environ.pop("SB3_LOGDIR", None)
+    else:
+        os.environ["SB3_LOGDIR"] = before
+
+
+@pytest.fixture(scope="session", autouse=True)
 def repository_stays_clean():
     """A test writes under tmp_path, never into the repository: after the session, `git status` must list nothing
     that it did not list before (a stray `None.init-lock` once sat at the root, committed). From a clean checkout

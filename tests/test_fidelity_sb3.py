@@ -140,3 +140,20 @@ def test_fresh_seeds_get_the_table_and_verdict_of_a_report_on_them_alone(fid, tm
     assert "--seeds 0-5 --steps 10 --eval-every 5 --no-pack --fresh-seeds 3-5" in text
     with pytest.raises(SystemExit):
         fid.main([*common, "--seeds", "0-5", "--fresh-seeds", "4-7"])
+
+
+def test_the_sb3_side_leaves_no_log_folder_behind(fid, tmp_path, monkeypatch):
+    """SB3's default logger makes a /tmp/SB3-<date> folder at every `learn()`; the bench gives its models one that
+    writes nowhere, so a run leaves the temporary directory as it found it."""
+    import tempfile
+
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)  # as outside the test session (conftest sets it)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    s = {"algo": "sac", "steps": 40, "start_steps": 20, "eval_every": 40, "eval_episodes": 1, "width": 16,
+         "batch_size": 8, "arch": "mlp", "depth": 2, "sb3_warmup_noise": False}
+    env = gym.make("Pendulum-v1")
+    try:
+        fid._sb3_model(env, 0, s).learn(total_timesteps=40)
+    finally:
+        env.close()
+    assert list(tmp_path.iterdir()) == []

@@ -41,7 +41,7 @@ def test_td3_update_matches_sb3_train_on_the_same_weights_and_batches():
     steps) every weight agrees with SB3's to float rounding. Both sides get the same smoothing noise: SB3 draws it
     from torch's global generator, seeded before each update, and ours is handed the same draw in its units."""
     from stable_baselines3 import TD3 as SB3TD3
-    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
     torch.manual_seed(0)
@@ -50,7 +50,7 @@ def test_td3_update_matches_sb3_train_on_the_same_weights_and_batches():
     theirs = SB3TD3("MlpPolicy", "Pendulum-v1", learning_rate=3e-4, batch_size=BATCH, tau=0.005, gamma=0.99,
                     policy_delay=2, target_policy_noise=sd, target_noise_clip=clip,
                     policy_kwargs={"net_arch": [WIDTH, WIDTH]}, device="cpu", seed=0)
-    theirs.set_logger(configure(None, []))
+    theirs.set_logger(Logger(None, []))
     _copy(ours.actor.net, 0, theirs.actor.mu)
     for i, qnet in enumerate(theirs.critic.q_networks):
         _copy(ours.q.net, i, qnet)
