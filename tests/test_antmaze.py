@@ -88,3 +88,15 @@ def test_unknown_maze_names_the_choices(spec, message):
 def test_mazes_are_states_only():
     with pytest.raises(ConfigError, match="obs 'pixels' is not supported"):
         envs.check_spec(POINT, obs="pixels")
+
+
+@pytest.mark.parametrize("spec", [ANT, POINT])
+def test_building_a_maze_leaves_no_mjcf_file_in_the_temporary_directory(spec, tmp_path, monkeypatch):
+    """gymnasium-robotics writes each maze's model to <tmp>/ant_maze<time>.xml and leaves it there."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    env = envs.make(spec, seed=0)
+    env.reset()
+    env.close()
+    assert list(tmp_path.iterdir()) == []

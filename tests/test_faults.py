@@ -1,7 +1,8 @@
 """Sweeps that survive kills, faults and bad input: real processes, real SIGKILL, real Ray, real MLflow.
 
 Every process a test starts gets a unique short folder `scope.dir` (under /tmp: Ray's socket paths must stay
-under 107 bytes) in its environment (D2RL_FAULT_SCOPE, and RAY_TMPDIR so Ray's session files go there too). At
+under 107 bytes) in its environment (D2RL_FAULT_SCOPE, RAY_TMPDIR so Ray's session files go there too, and TMPDIR
+so the temporary folders of a trial that a test kills go there, not into /tmp). At
 the end the test kills the process groups it started, then every leftover process whose environment, command
 line or working directory names that folder (Ray workers start their own process groups and outlive a SIGKILLed
 driver), by pid. Nothing else is touched: never `ray stop`, which kills every Ray on the machine.
@@ -44,7 +45,7 @@ class Scope:
     def __init__(self) -> None:
         self.dir = Path(tempfile.mkdtemp(prefix="d2f", dir="/tmp"))
         self.env = {**os.environ, "D2RL_FAULT_SCOPE": str(self.dir), "RAY_TMPDIR": str(self.dir),
-                    "PYTHONUNBUFFERED": "1"}
+                    "TMPDIR": str(self.dir), "PYTHONUNBUFFERED": "1"}
         self.env.pop("MLFLOW_TRACKING_URI", None)
         self.env.pop("D2RL_EXPERIMENTS_DIR", None)
         self.procs: list[subprocess.Popen] = []

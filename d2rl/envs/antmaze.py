@@ -22,6 +22,7 @@ distance).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -90,7 +91,11 @@ def _gym_make(maze: Maze) -> gym.Env:
                               "reward_type": "dense", "max_episode_steps": maze.max_episode_steps}
     if maze.robot == "ant":
         kwargs["include_cfrc_ext_in_observation"] = False
-    return gym.make(maze.gym_id, disable_env_checker=True, **kwargs)
+    env = gym.make(maze.gym_id, disable_env_checker=True, **kwargs)
+    # gymnasium-robotics writes the maze's MJCF to <tmp>/ant_maze<time>.xml and never removes it; MuJoCo has
+    # compiled it by now, so it goes (else every env, in every trial and test, leaves one behind)
+    Path(env.unwrapped.tmp_xml_file_path).unlink(missing_ok=True)
+    return env
 
 
 def maze_scale(maze: Maze) -> float:
