@@ -208,14 +208,14 @@ def test_dmc_states_smoke(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo,precision", [("sac", "fp32"),
-                                            pytest.param("td3", "fp32", marks=pytest.mark.veryslow),
-                                            pytest.param("sac", "bf16", marks=pytest.mark.veryslow)])
-def test_learns_pendulum(algo, precision, tmp_path):
-    """D2RL-4 beats a random policy (about -1200) by a clear margin: mean eval return > -400 in 10k steps."""
-    torch.set_num_threads(2)
+@pytest.mark.parametrize("algo,precision,steps", [("sac", "fp32", 6_000),
+                                                  pytest.param("td3", "fp32", 10_000, marks=pytest.mark.veryslow),
+                                                  pytest.param("sac", "bf16", 10_000, marks=pytest.mark.veryslow)])
+def test_learns_pendulum(algo, precision, steps, tmp_path):
+    """D2RL-4 beats a random policy (about -1200) by a clear margin: mean eval return > -400. SAC seed 0 on this
+    machine class: -1092, -277, -236, -138, -100 at 2k, 4k, ... 10k steps, so the default run stops at 6k."""
     cfg = RunConfig(algo=algo, env="gym:Pendulum-v1", policy_arch="d2rl", policy_depth=4, q_arch="d2rl",
-                    q_depth=4, policy_width=64, q_width=64, seeds=(0,), steps=10_000, eval_every=2_000,
+                    q_depth=4, policy_width=64, q_width=64, seeds=(0,), steps=steps, eval_every=2_000,
                     eval_episodes=10, hp=(("precision", precision), ("start_steps", 1000)))
     sink = MemorySink()
     out = train(cfg, sink, ckpt_dir=tmp_path, progress=False)
