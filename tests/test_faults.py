@@ -770,11 +770,10 @@ def test_kill_sweep_driver_then_rerun_gives_exactly_the_grid(tmp_path, scope):
 
     exp, results = tmp_path / "exp", tmp_path / "results"
     short, long_env = "gym:InvertedPendulum-v5", "gym:Pendulum-v1"
-    write_artifact(exp, "figure91", [short, long_env],
-                   [("MLP-1", "sac", "mlp", 1), ("MLP-2", "sac", "mlp", 2), ("D2RL-2", "sac", "d2rl", 2)],
+    write_artifact(exp, "figure91", [short, long_env], [("MLP-1", "sac", "mlp", 1), ("D2RL-2", "sac", "d2rl", 2)],
                    steps=450, eval_every=150, seeds=[0], env_steps={short: 300})
     trials = E.load("figure91", exp).trials("smoke")
-    assert [t.env for t in trials] == [short] * 3 + [long_env] * 3
+    assert [t.env for t in trials] == [short] * 2 + [long_env] * 2  # all 4 at once: the short ones finish first
     grid = grid_hashes(exp, "figure91")
     db = results / "mlflow.db"
     cmd = reproduce_cmd("91", exp, results, "--max-concurrent", "4", "--cpus", "4")
