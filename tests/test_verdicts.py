@@ -58,6 +58,18 @@ def test_a_claim_with_no_decidable_env_is_not_decidable_never_not_supported():
     assert r.verdict == NOT_DECIDABLE and "no floor check" in r.tests[0].text
 
 
+def test_a_claim_waiting_only_for_runs_names_the_sub_tests_without_data():
+    """Claim 1 with MLP-1 run and MLP-8 not: the verdict gives the decided interval and names what has no runs."""
+    fig2 = FakeArtifact("figure2", "figure", claims=[1], variants=[V("MLP-1", "mlp", 1), V("MLP-2", "mlp", 2),
+                                                                    V("MLP-8", "mlp", 8)],
+                        baseline="MLP-2", treatment="MLP-8", envs=[ANT], profiles=prof())
+    r = _claim(table(grid({("MLP-2", ANT): 100, ("MLP-1", ANT): 10})), {"figure2": fig2}, 1)
+    assert r.verdict == stats.INCONCLUSIVE, [t.line() for t in r.tests]
+    sentence = claims.verdict_sentence(r)
+    assert "P(MLP-2 > MLP-1) 1.00 [" in sentence, sentence
+    assert "(null 0.5) beyond the null, but no data yet for P(MLP-2 > MLP-8)" in sentence, sentence
+
+
 def test_combining_leaves_not_decidable_sub_tests_out():
     assert combine([NOT_DECIDABLE, stats.SUPPORTED]) == stats.SUPPORTED
     assert combine([NOT_DECIDABLE, stats.NOT_TESTED]) == NOT_DECIDABLE
