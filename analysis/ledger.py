@@ -58,29 +58,24 @@ def verdict_sentence(r: ClaimResult) -> str:
     else:
         open_ = [t for t in tests if t.verdict == INCONCLUSIVE and t.interval is not None]
         done = [t for t in tests if t.verdict == SUPPORTED and t.interval is not None]
-        empty = [t for t in tests if t.verdict == NOT_TESTED]
-        if not open_ and done and empty:  # the sub-tests with data are all beyond their null; the rest have none
+        empty = [t.name or t.label for t in tests if t.verdict == NOT_TESTED]
+        if not open_ and done and empty:  # every sub-test with data lies beyond its null; the others have none
             ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in done)
-            names = ", ".join(t.name or t.label for t in empty)
-            return _with_coverage(f"{v} at {budgets}: {ivs} beyond the null, but no data yet for {names}", tests, v)
-        needs = [t.needed for t in open_]
-        ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in open_)
-        if open_ and all(n is not None for n in needs):
-            decide = f"about {max(needs)} seeds per cell would decide it at the measured variance"
-        elif open_:
-            decide = ("at least one estimate sits on its null, so more seeds alone would not decide it at this "
-                      "effect size")
+            head = f"{v} at {budgets}: {ivs} beyond the null, but no data yet for {', '.join(empty)}"
         else:
-            decide = "some sub-tests had no data"
-        verb = "includes its" if len(open_) == 1 else "include their"
-        rules = "; ".join((f"{t.name or t.label}: " if len(open_) > 1 else "") + t.rules_out() for t in open_)
-        head = f"{v} at {budgets}: {ivs or 'no interval'} {verb} null" + (f" ({rules})" if rules else "") + \
-            f"; {decide}"
-    return _with_coverage(head, tests, v)
-
-
-def _with_coverage(head: str, tests: list, v: str) -> str:
-    """The head, then the envs left out as not decidable and what is missing."""
+            needs = [t.needed for t in open_]
+            ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in open_)
+            if open_ and all(n is not None for n in needs):
+                decide = f"about {max(needs)} seeds per cell would decide it at the measured variance"
+            elif open_:
+                decide = ("at least one estimate sits on its null, so more seeds alone would not decide it at this "
+                          "effect size")
+            else:
+                decide = "some sub-tests had no data"
+            verb = "includes its" if len(open_) == 1 else "include their"
+            rules = "; ".join((f"{t.name or t.label}: " if len(open_) > 1 else "") + t.rules_out() for t in open_)
+            head = f"{v} at {budgets}: {ivs or 'no interval'} {verb} null" + (f" ({rules})" if rules else "") + \
+                f"; {decide}"
     left = sorted({env_label(e) for t in tests for e in t.left_out} if v != NOT_DECIDABLE else set())
     if left:
         head += f"; not decidable at this budget and left out: {', '.join(left)}"

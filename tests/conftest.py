@@ -63,13 +63,9 @@ def new_dirt(before: dict[str, tuple], after: dict[str, tuple]) -> list[str]:
 def sb3_logs_in_the_session_tmp(tmp_path_factory):
     """SB3's `learn()` without a logger of its own makes an empty /tmp/SB3-<date> folder each time, and nothing
     removes it: point SB3 at one folder inside pytest's own temporary directory (subprocesses inherit it)."""
-    before = os.environ.get("SB3_LOGDIR")
-    os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3-logs"))
-    yield
-    if before is None:
-        os.environ.pop("SB3_LOGDIR", None)
-    else:
-        os.environ["SB3_LOGDIR"] = before
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
+        yield
 
 
 @pytest.fixture(scope="session", autouse=True)
