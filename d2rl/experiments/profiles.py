@@ -37,7 +37,7 @@ def default_render_quality(profile: str) -> str:
 
 @dataclass(frozen=True)
 class Profile:
-    """One budget of an artifact (`paper`, `quick` or `smoke`)."""
+    """One budget of an artifact: one of PROFILES, as the experiment file declares it."""
 
     name: str
     steps: int
