@@ -35,8 +35,9 @@ class Efficiency:
 
     def text(self) -> str:
         if self.interval is None:
+            why = f"{self.n} curve(s) in a cell, too few for an interval" if self.envs else "no curves for both"
             return (f"sample efficiency ({self.x} − {self.y}, normalised area under the evaluation curve to "
-                    f"{self.step:,} steps): no curves for both")
+                    f"{self.step:,} steps): {why}")
         return (f"sample efficiency, {self.x} − {self.y} of the normalised area under the evaluation curve to "
                 f"{self.step:,} steps over {len(self.envs)} env(s): {self.interval.text(3)} (describes; does not "
                 "decide)")

@@ -65,7 +65,9 @@ def verdict_sentence(r: ClaimResult) -> str:
         else:
             needs = [t.needed for t in open_]
             ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in open_)
-            if open_ and all(n is not None for n in needs):
+            if any(t.too_few for t in open_):
+                decide = f"under {stats.MIN_SEEDS} seeds in a cell, too few to estimate how many would decide it"
+            elif open_ and all(n is not None for n in needs):
                 decide = f"about {max(needs)} seeds per cell would decide it at the measured variance"
             elif open_:
                 decide = ("at least one estimate sits on its null, so more seeds alone would not decide it at this "
@@ -76,6 +78,11 @@ def verdict_sentence(r: ClaimResult) -> str:
             rules = "; ".join((f"{t.name or t.label}: " if len(open_) > 1 else "") + t.rules_out() for t in open_)
             head = f"{v} at {budgets}: {ivs or 'no interval'} {verb} null" + (f" ({rules})" if rules else "") + \
                 f"; {decide}"
+            if open_ and done:  # what is already decided stays in the sentence beside what is not
+                head += "; " + ", ".join(f"{t.name or t.label} {t.interval.text()}" for t in done) + \
+                    " beyond the null"
+            if open_ and empty:
+                head += f"; no data yet for {', '.join(empty)}"
     left = sorted({env_label(e) for t in tests for e in t.left_out} if v != NOT_DECIDABLE else set())
     if left:
         head += f"; not decidable at this budget and left out: {', '.join(left)}"

@@ -239,9 +239,14 @@ class SubTest:
     """X − Y of the normalised area under the evaluation curve (``analysis.efficiency``): describes only."""
 
     @property
+    def too_few(self) -> bool:
+        """Under MIN_SEEDS in a cell: no variance worth scaling, so no estimate of the seeds that would decide it."""
+        return self.n < stats.MIN_SEEDS
+
+    @property
     def needed(self) -> int | None:
         """Seeds per cell that the measured variance says would decide an inconclusive sub-test."""
-        if self.verdict != INCONCLUSIVE:
+        if self.verdict != INCONCLUSIVE or self.too_few:
             return None
         return stats.seeds_to_decide(self.interval, self.null, self.n)
 
@@ -259,6 +264,9 @@ class SubTest:
     def decide_text(self) -> str:
         if self.verdict != INCONCLUSIVE or self.interval is None:
             return ""
+        if self.too_few:
+            return (f"{self.rules_out()}; {self.n} seed(s) in its smallest cell, too few to estimate how many would "
+                    "decide it")
         n = self.needed
         if n is None:
             return (f"{self.rules_out()}; its estimate sits on {self.null:g}, so no number of seeds decides it at "

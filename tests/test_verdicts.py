@@ -70,6 +70,27 @@ def test_a_claim_waiting_only_for_runs_names_the_sub_tests_without_data():
     assert "(null 0.5) beyond the null, but no data yet for P(MLP-2 > MLP-8)" in sentence, sentence
 
 
+def test_a_verdict_keeps_its_decided_sub_tests_beside_an_open_one_on_too_few_seeds():
+    """Claim 1 with MLP-1 decided, MLP-8 at 1 seed and MLP-4 without runs: the sentence gives all three, and a
+    1-seed cell estimates no number of seeds (its variance is unmeasured), nor gets an area interval."""
+    fig2 = FakeArtifact("figure2", "figure", claims=[1], variants=[V("MLP-1", "mlp", 1), V("MLP-2", "mlp", 2),
+                                                                    V("MLP-4", "mlp", 4), V("MLP-8", "mlp", 8)],
+                        baseline="MLP-2", treatment="MLP-8", envs=[ANT], profiles=prof())
+    runs = grid({("MLP-2", ANT): 100, ("MLP-1", ANT): 10}, steps=(1000, 2000))
+    runs |= grid({("MLP-8", ANT): 102}, seeds=[0], steps=(1000, 2000))
+    r = _claim(table(runs), {"figure2": fig2}, 1)
+    assert r.verdict == stats.INCONCLUSIVE, [t.line() for t in r.tests]
+    sentence = claims.verdict_sentence(r)
+    assert "P(MLP-2 > MLP-8) " in sentence and "includes its null" in sentence, sentence
+    assert "under 3 seeds in a cell, too few to estimate how many would decide it" in sentence, sentence
+    assert "seeds per cell would decide it" not in sentence, sentence
+    assert "; P(MLP-2 > MLP-1) 1.00 [" in sentence and "beyond the null; no data yet for P(MLP-2 > MLP-4)" in \
+        sentence, sentence
+    (t8,) = [t for t in r.tests if "MLP-8" in t.text]
+    assert t8.n == 1 and t8.needed is None and "too few to estimate how many would decide it" in t8.line()
+    assert "1 curve(s) in a cell, too few for an interval" in t8.line(), t8.line()
+
+
 def test_combining_leaves_not_decidable_sub_tests_out():
     assert combine([NOT_DECIDABLE, stats.SUPPORTED]) == stats.SUPPORTED
     assert combine([NOT_DECIDABLE, stats.NOT_TESTED]) == NOT_DECIDABLE
