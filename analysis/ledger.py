@@ -58,7 +58,8 @@ def verdict_sentence(r: ClaimResult) -> str:
     else:
         open_ = [t for t in tests if t.verdict == INCONCLUSIVE and t.interval is not None]
         done = [t for t in tests if t.verdict == SUPPORTED and t.interval is not None]
-        empty = [t.name or t.label for t in tests if t.verdict == NOT_TESTED]
+        # sub-tests waiting for runs (a profile the artifact does not declare names none: it never gets data)
+        empty = [t.name or t.label for t in tests if t.verdict == NOT_TESTED and (t.name or t.label)]
         if not open_ and done and empty:  # every sub-test with data lies beyond its null; the others have none
             ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in done)
             head = f"{v} at {budgets}: {ivs} beyond the null, but no data yet for {', '.join(empty)}"

@@ -91,6 +91,17 @@ def test_a_verdict_keeps_its_decided_sub_tests_beside_an_open_one_on_too_few_see
     assert "1 curve(s) in a cell, too few for an interval" in t8.line(), t8.line()
 
 
+def test_an_artifact_without_the_profile_is_not_named_as_waiting_for_data():
+    """Figure 4 not declared at this profile never gets runs there: the sentence names nothing as "no data yet"."""
+    fig4 = FakeArtifact("figure4", "figure", claims=[2], envs=[HOP], profiles=prof(name="paper"))
+    df = table(grid({("SAC", ANT): 100, ("SAC-D2RL", ANT): 101, ("SAC", HOP): 100, ("SAC-D2RL", HOP): 101},
+                    spread=3.0))
+    r = _claim(df, {**_fig3(), "figure4": fig4}, 2)
+    assert r.verdict == stats.INCONCLUSIVE and any(t.verdict == stats.NOT_TESTED for t in r.tests), \
+        [t.line() for t in r.tests]
+    assert "no data yet" not in claims.verdict_sentence(r), claims.verdict_sentence(r)
+
+
 def test_combining_leaves_not_decidable_sub_tests_out():
     assert combine([NOT_DECIDABLE, stats.SUPPORTED]) == stats.SUPPORTED
     assert combine([NOT_DECIDABLE, stats.NOT_TESTED]) == NOT_DECIDABLE
