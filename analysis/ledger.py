@@ -60,30 +60,29 @@ def verdict_sentence(r: ClaimResult) -> str:
         done = [t for t in tests if t.verdict == SUPPORTED and t.interval is not None]
         # sub-tests waiting for runs (a profile the artifact does not declare names none: it never gets data)
         empty = [t.name or t.label for t in tests if t.verdict == NOT_TESTED and (t.name or t.label)]
-        if not open_ and done and empty:  # every sub-test with data lies beyond its null; the others have none
-            ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in done)
-            head = f"{v} at {budgets}: {ivs} beyond the null, but no data yet for {', '.join(empty)}"
-        else:
+        parts = []
+        if open_:
             needs = [t.needed for t in open_]
-            ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in open_)
             if any(t.too_few for t in open_):
                 decide = f"under {stats.MIN_SEEDS} seeds in a cell, too few to estimate how many would decide it"
-            elif open_ and all(n is not None for n in needs):
+            elif all(n is not None for n in needs):
                 decide = f"about {max(needs)} seeds per cell would decide it at the measured variance"
-            elif open_:
+            else:
                 decide = ("at least one estimate sits on its null, so more seeds alone would not decide it at this "
                           "effect size")
-            else:
-                decide = "some sub-tests had no data"
+            ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in open_)
             verb = "includes its" if len(open_) == 1 else "include their"
             rules = "; ".join((f"{t.name or t.label}: " if len(open_) > 1 else "") + t.rules_out() for t in open_)
-            head = f"{v} at {budgets}: {ivs or 'no interval'} {verb} null" + (f" ({rules})" if rules else "") + \
-                f"; {decide}"
-            if open_ and done:  # what is already decided stays in the sentence beside what is not
-                head += "; " + ", ".join(f"{t.name or t.label} {t.interval.text()}" for t in done) + \
-                    " beyond the null"
-            if open_ and empty:
-                head += f"; no data yet for {', '.join(empty)}"
+            parts.append(f"{ivs} {verb} null" + (f" ({rules})" if rules else "") + f"; {decide}")
+        known = []  # what is already decided stays in the sentence beside what is not
+        if done:
+            known.append(", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in done) +
+                         " beyond the null")
+        if empty:
+            known.append(f"no data yet for {', '.join(empty)}")
+        if known:
+            parts.append(", but ".join(known))
+        head = f"{v} at {budgets}: " + ("; ".join(parts) or "no interval includes its null; some sub-tests had no data")
     left = sorted({env_label(e) for t in tests for e in t.left_out} if v != NOT_DECIDABLE else set())
     if left:
         head += f"; not decidable at this budget and left out: {', '.join(left)}"

@@ -84,8 +84,8 @@ def test_a_verdict_keeps_its_decided_sub_tests_beside_an_open_one_on_too_few_see
     assert "P(MLP-2 > MLP-8) " in sentence and "includes its null" in sentence, sentence
     assert "under 3 seeds in a cell, too few to estimate how many would decide it" in sentence, sentence
     assert "seeds per cell would decide it" not in sentence, sentence
-    assert "; P(MLP-2 > MLP-1) 1.00 [" in sentence and "beyond the null; no data yet for P(MLP-2 > MLP-4)" in \
-        sentence, sentence
+    assert "; P(MLP-2 > MLP-1) 1.00 [" in sentence, sentence
+    assert "(null 0.5) beyond the null, but no data yet for P(MLP-2 > MLP-4)" in sentence, sentence
     (t8,) = [t for t in r.tests if "MLP-8" in t.text]
     assert t8.n == 1 and t8.needed is None and "too few to estimate how many would decide it" in t8.line()
     assert "1 curve(s) in a cell, too few for an interval" in t8.line(), t8.line()
