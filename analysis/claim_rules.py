@@ -313,7 +313,8 @@ def tests_claim8(ctx: Context) -> list[SubTest]:
     have = sorted(set.intersection(*(set(both[both["group"] == g]["env"]) for g in keys.values())))
     cover = coverage(ctx, ctx.scores(ctx.final), [d4, d8], ctx.final) + coverage(rctx, rctx.scores(rctx.final),
                                                                                    [m2, m8], rctx.final)
-    budgets = f"{ctx.artifact.name}: {ctx.budget}; {rctx.artifact.name}: {rctx.budget}"
+    budgets = (ctx.budget if ctx.budget == rctx.budget
+               else f"{ctx.artifact.name}: {ctx.budget}; {rctx.artifact.name}: {rctx.budget}")
     what = (f"drop {m2} → {m8} ({rctx.artifact.name}) minus drop {d4} → {d8} ({ctx.artifact.name}), "
             "normalised score at each artifact's final step")
     if not have:

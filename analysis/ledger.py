@@ -60,6 +60,9 @@ def verdict_sentence(r: ClaimResult) -> str:
         done = [t for t in tests if t.verdict == SUPPORTED and t.interval is not None]
         # sub-tests waiting for runs (a profile the artifact does not declare names none: it never gets data)
         empty = [t.name or t.label for t in tests if t.verdict == NOT_TESTED and (t.name or t.label)]
+        # an interval beyond its null is open only for want of seeds: it must not read as holding the null
+        thin = [t for t in open_ if not t.interval.lo <= t.null <= t.interval.hi]
+        open_ = [t for t in open_ if t not in thin]
         parts = []
         if open_:
             needs = [t.needed for t in open_]
@@ -74,6 +77,10 @@ def verdict_sentence(r: ClaimResult) -> str:
             verb = "includes its" if len(open_) == 1 else "include their"
             rules = "; ".join((f"{t.name or t.label}: " if len(open_) > 1 else "") + t.rules_out() for t in open_)
             parts.append(f"{ivs} {verb} null" + (f" ({rules})" if rules else "") + f"; {decide}")
+        if thin:
+            ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in thin)
+            verb = "excludes its" if len(thin) == 1 else "exclude their"
+            parts.append(f"{ivs} {verb} null, but on under {stats.MIN_SEEDS} seeds in a cell, too few for a verdict")
         known = []  # what is already decided stays in the sentence beside what is not
         if done:
             known.append(", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in done) +

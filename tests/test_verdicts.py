@@ -91,6 +91,22 @@ def test_a_verdict_keeps_its_decided_sub_tests_beside_an_open_one_on_too_few_see
     assert "1 curve(s) in a cell, too few for an interval" in t8.line(), t8.line()
 
 
+def test_an_interval_beyond_its_null_on_one_seed_is_not_said_to_include_it():
+    """Claim 8 with D2RL-8 at 1 seed: its interval excludes 0, yet at 1 seed it decides nothing. The sentence says
+    both, with the two artifacts' shared budget given once."""
+    from test_analysis_rules import _claim8_arts
+
+    runs = grid({("D2RL-4", ANT): 100, ("MLP-2", ANT): 100, ("MLP-8", ANT): 90})
+    runs |= grid({("D2RL-8", ANT): 10}, seeds=[0])
+    r = _claim(table(runs), _claim8_arts(), 8)
+    (t,) = r.tests
+    assert r.verdict == stats.INCONCLUSIVE and t.n == 1 and not t.interval.lo <= 0 <= t.interval.hi, t.line()
+    sentence = claims.verdict_sentence(r)
+    assert "includes its null" not in sentence, sentence
+    assert "excludes its null, but on under 3 seeds in a cell, too few for a verdict" in sentence, sentence
+    assert "figure6b: " not in sentence.split(":")[0] and sentence.count(t.budget) == 1, sentence
+
+
 def test_an_artifact_without_the_profile_is_not_named_as_waiting_for_data():
     """Figure 4 not declared at this profile never gets runs there: the sentence names nothing as "no data yet"."""
     fig4 = FakeArtifact("figure4", "figure", claims=[2], envs=[HOP], profiles=prof(name="paper"))
