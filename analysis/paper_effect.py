@@ -96,7 +96,7 @@ class EffectAnswer:
                     f"{self.baseline_mean * self.scale:.0f} {raw} exceeds the score's maximum "
                     f"{self.scale:g}; not decided")
         elif self.ours is None:
-            body = f"no interval; the paper's {raw}"
+            body = f"{self.answer}: no interval yet; the paper's {raw}"
         else:
             pw = f"; power {self.power:.2f} to exclude it if the true effect were 0" if self.power is not None else ""
             o = self.ours

@@ -52,6 +52,16 @@ def test_a_gain_like_the_papers_is_consistent_and_a_larger_one_is_above():
     assert {e.answer for t in r.tests for e in t.effects} == {paper_effect.ABOVE}
 
 
+def test_one_seed_of_d2rl_says_why_the_papers_effect_has_no_answer():
+    runs = grid({("SAC", WALKER): 300}, steps=(1000, 2000)) | grid({("SAC-D2RL", WALKER): 500}, seeds=[0],
+                                                                   steps=(1000, 2000))
+    res, _ = claims.evaluate(table(runs), _table1(PAPER), "quick", reps=200, only=[3])
+    (e,) = [e for t in res[0].tests for e in t.effects]
+    assert e.ours is None and e.answer == paper_effect.TOO_FEW, e.text()
+    assert "walker-walk, SAC-D2RL − SAC at 2,000 steps: not decided (fewer than 3 seeds): no interval yet; the " \
+           "paper's +222 (354 − 132)" in e.text(), e.text()
+
+
 def test_no_printed_values_asks_no_question():
     df = table(grid({("SAC", CHEETAH): 300, ("SAC-D2RL", CHEETAH): 300}, steps=(1000, 2000)))
     res, _ = claims.evaluate(df, _table1({}), "quick", reps=200, only=[3])
