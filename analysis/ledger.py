@@ -37,6 +37,11 @@ class ArtifactEvidence:
     """`<env>: <why>` for each env that decides no sub-test at this budget."""
 
 
+def _intervals(tests: list) -> str:
+    """`name point [lo, hi] (null n)` of each sub-test, comma-separated."""
+    return ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in tests)
+
+
 def verdict_sentence(r: ClaimResult) -> str:
     """The claim's verdict, the budget it holds at, and (inconclusive) the interval and the seeds that would
     decide it, in one sentence; then what was left out as not decidable, and what is missing."""
@@ -53,15 +58,14 @@ def verdict_sentence(r: ClaimResult) -> str:
         head = f"{v} at {budgets}: every interval lies beyond its null ({ivs})"
     elif v == NOT_SUPPORTED:
         bad = [t for t in tests if t.verdict == NOT_SUPPORTED and t.interval is not None]
-        ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in bad)
-        head = f"{v} at {budgets}: reversed, {ivs}"
+        head = f"{v} at {budgets}: reversed, {_intervals(bad)}"
     else:
         open_ = [t for t in tests if t.verdict == INCONCLUSIVE and t.interval is not None]
         done = [t for t in tests if t.verdict == SUPPORTED and t.interval is not None]
         # sub-tests waiting for runs (a profile the artifact does not declare names none: it never gets data)
         empty = [t.name or t.label for t in tests if t.verdict == NOT_TESTED and (t.name or t.label)]
-        # an interval beyond its null is open only for want of seeds: it must not read as holding the null
-        thin = [t for t in open_ if not t.interval.lo <= t.null <= t.interval.hi]
+        # open only for want of seeds (the same interval would decide at MIN_SEEDS): it does not hold its null
+        thin = [t for t in open_ if stats.interval_verdict(t.interval, t.null, stats.MIN_SEEDS) != INCONCLUSIVE]
         open_ = [t for t in open_ if t not in thin]
         parts = []
         if open_:
@@ -73,18 +77,16 @@ def verdict_sentence(r: ClaimResult) -> str:
             else:
                 decide = ("at least one estimate sits on its null, so more seeds alone would not decide it at this "
                           "effect size")
-            ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in open_)
             verb = "includes its" if len(open_) == 1 else "include their"
             rules = "; ".join((f"{t.name or t.label}: " if len(open_) > 1 else "") + t.rules_out() for t in open_)
-            parts.append(f"{ivs} {verb} null" + (f" ({rules})" if rules else "") + f"; {decide}")
+            parts.append(f"{_intervals(open_)} {verb} null" + (f" ({rules})" if rules else "") + f"; {decide}")
         if thin:
-            ivs = ", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in thin)
             verb = "excludes its" if len(thin) == 1 else "exclude their"
-            parts.append(f"{ivs} {verb} null, but on under {stats.MIN_SEEDS} seeds in a cell, too few for a verdict")
+            parts.append(f"{_intervals(thin)} {verb} null, but on under {stats.MIN_SEEDS} seeds in a cell, too few "
+                         "for a verdict")
         known = []  # what is already decided stays in the sentence beside what is not
         if done:
-            known.append(", ".join(f"{t.name or t.label} {t.interval.text()} (null {t.null:g})" for t in done) +
-                         " beyond the null")
+            known.append(f"{_intervals(done)} beyond the null")
         if empty:
             known.append(f"no data yet for {', '.join(empty)}")
         if known:
