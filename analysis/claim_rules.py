@@ -16,7 +16,17 @@ import pandas as pd
 from analysis import efficiency, paper_effect, stats
 from analysis.select import env_label
 from analysis.stats import NOT_TESTED
-from analysis.verdicts import Context, SubTest, coverage, diff_test, missing_variant, moved, not_decidable, poi_test
+from analysis.verdicts import (
+    Context,
+    SubTest,
+    coverage,
+    diff_test,
+    joint_budget,
+    missing_variant,
+    moved,
+    not_decidable,
+    poi_test,
+)
 
 CLAIMS: dict[int, str] = {
     1: "A vanilla MLP gets worse beyond 2 layers; 1 layer is too weak (Figure 2).",
@@ -313,8 +323,7 @@ def tests_claim8(ctx: Context) -> list[SubTest]:
     have = sorted(set.intersection(*(set(both[both["group"] == g]["env"]) for g in keys.values())))
     cover = coverage(ctx, ctx.scores(ctx.final), [d4, d8], ctx.final) + coverage(rctx, rctx.scores(rctx.final),
                                                                                    [m2, m8], rctx.final)
-    budgets = (ctx.budget if ctx.budget == rctx.budget
-               else f"{ctx.artifact.name}: {ctx.budget}; {rctx.artifact.name}: {rctx.budget}")
+    budgets = joint_budget([ctx, rctx])
     what = (f"drop {m2} → {m8} ({rctx.artifact.name}) minus drop {d4} → {d8} ({ctx.artifact.name}), "
             "normalised score at each artifact's final step")
     if not have:
@@ -371,7 +380,7 @@ def pooled_dense(ctxs: list[Context]) -> SubTest | None:
     a stratum: one alone is its own sub-test."""
     xs: list = []
     ys: list = []
-    parts, left, cover, budgets = [], {}, None, []
+    parts, left, cover, deciding = [], {}, None, []
     for ctx in ctxs:
         sc = ctx.scores(ctx.final)
         for t, b in dense_pairs(ctx.artifact):
@@ -383,15 +392,16 @@ def pooled_dense(ctxs: list[Context]) -> SubTest | None:
                 xs += stats.per_env(sc, t, keep)
                 ys += stats.per_env(sc, b, keep)
                 parts.append(f"{ctx.artifact.name} {t} vs {b} on {', '.join(env_label(e) for e in keep)}")
-                budgets.append(ctx.budget)
+                deciding.append(ctx)
     if len(parts) < 2:
         return None
     iv = stats.poi_interval(xs, ys, ctxs[0].reps)
     n = min(len(a) for a in xs + ys)
     v = stats.poi_verdict(iv, n)
     name = "P(D2RL-4 > MLP-2) pooled"
+    budget = joint_budget(list({id(c): c for c in deciding}.values()))
     return SubTest(f"{name} over {len(xs)} (artifact, env) strata ({'; '.join(parts)}): {iv.text()} → {v}", v, iv,
-                   0.5, n, "poi", "D2RL-4 pooled,MLP-2", "; ".join(dict.fromkeys(budgets)), cover, name=name,
+                   0.5, n, "poi", "D2RL-4 pooled,MLP-2", budget, cover, name=name,
                    left_out=left)
 
 

@@ -180,6 +180,18 @@ class Context:
         return c if (a, b) == (x, y) else stats.flip(c)
 
 
+def joint_budget(ctxs: list[Context]) -> str:
+    """One budget for a sub-test that reads several artifacts (claim 8's two, claim 2's pool): their runs' steps,
+    the seeds per cell over every artifact's cells (a cell is an artifact's variant on an env) and widths."""
+    if len({c.budget for c in ctxs}) == 1:
+        return ctxs[0].budget
+    sel = pd.concat([c.sel.assign(variant=c.artifact.name + ":" + c.sel["variant"]) for c in ctxs],
+                    ignore_index=True)
+    failed = [c.failed.assign(variant=c.artifact.name + ":" + c.failed["variant"]) for c in ctxs
+              if not c.failed.empty]
+    return budget(sel, failed=pd.concat(failed, ignore_index=True) if failed else None).short()
+
+
 def floor_text(f: Any) -> str:
     """`the do-nothing floor (uniform random -66.3, do-nothing 990.1)`: which policy is the floor, and both."""
     both = ", ".join(f"{w} {v:.1f}" for w, v in (("uniform random", f.random), ("do-nothing", f.do_nothing))

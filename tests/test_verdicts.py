@@ -107,6 +107,21 @@ def test_an_interval_beyond_its_null_on_one_seed_is_not_said_to_include_it():
     assert "figure6b: " not in sentence.split(":")[0] and sentence.count(t.budget) == 1, sentence
 
 
+def test_claim8_gives_one_budget_when_its_two_artifacts_have_different_seeds():
+    """Claim 8 with MLP-8 at 2 seeds and D2RL-8 at 1: the sentence gives one budget, the seeds per cell over the
+    cells of both artifacts, not each artifact's budget by name."""
+    from test_analysis_rules import _claim8_arts
+
+    runs = grid({("D2RL-4", ANT): 100, ("MLP-2", ANT): 100})
+    runs |= grid({("MLP-8", ANT): 90}, seeds=[0, 1]) | grid({("D2RL-8", ANT): 10}, seeds=[0])
+    r = _claim(table(runs), _claim8_arts(), 8)
+    (t,) = r.tests
+    assert t.budget.startswith("2,000 environment steps, 1–5 seeds per cell"), t.budget
+    sentence = claims.verdict_sentence(r)
+    assert sentence.startswith(f"inconclusive at {t.budget}: "), sentence
+    assert "figure6b: " not in sentence and "figure2: " not in sentence, sentence
+
+
 def test_an_artifact_without_the_profile_is_not_named_as_waiting_for_data():
     """Figure 4 not declared at this profile never gets runs there: the sentence names nothing as "no data yet"."""
     fig4 = FakeArtifact("figure4", "figure", claims=[2], envs=[HOP], profiles=prof(name="paper"))
