@@ -392,17 +392,17 @@ def pooled_dense(ctxs: list[Context]) -> SubTest | None:
                 xs += stats.per_env(sc, t, keep)
                 ys += stats.per_env(sc, b, keep)
                 parts.append(f"{ctx.artifact.name} {t} vs {b} on {', '.join(env_label(e) for e in keep)}")
-                deciding.append(ctx)
+                if not any(c is ctx for c in deciding):
+                    deciding.append(ctx)
     if len(parts) < 2:
         return None
     iv = stats.poi_interval(xs, ys, ctxs[0].reps)
     n = min(len(a) for a in xs + ys)
     v = stats.poi_verdict(iv, n)
     name = "P(D2RL-4 > MLP-2) pooled"
-    budget = joint_budget(list({id(c): c for c in deciding}.values()))
     return SubTest(f"{name} over {len(xs)} (artifact, env) strata ({'; '.join(parts)}): {iv.text()} → {v}", v, iv,
-                   0.5, n, "poi", "D2RL-4 pooled,MLP-2", budget, cover, name=name,
-                   left_out=left)
+                   0.5, n, "poi", "D2RL-4 pooled,MLP-2", joint_budget(deciding), cover,
+                   name=name, left_out=left)
 
 
 POOLED: dict[int, Callable[[list[Context]], SubTest | None]] = {2: pooled_dense}

@@ -183,8 +183,6 @@ class Context:
 def joint_budget(ctxs: list[Context]) -> str:
     """One budget for a sub-test that reads several artifacts (claim 8's two, claim 2's pool): their runs' steps,
     the seeds per cell over every artifact's cells (a cell is an artifact's variant on an env) and widths."""
-    if len({c.budget for c in ctxs}) == 1:
-        return ctxs[0].budget
     sel = pd.concat([c.sel.assign(variant=c.artifact.name + ":" + c.sel["variant"]) for c in ctxs],
                     ignore_index=True)
     failed = [c.failed.assign(variant=c.artifact.name + ":" + c.failed["variant"]) for c in ctxs
