@@ -172,12 +172,13 @@ def trial_ckpt(results: Path, cfg: RunConfig, uri: str | None = None, experiment
     return checkpoints.trial_dir(root, cfg) / "checkpoint.pt"
 
 
-def db_runs(db: Path, timeout: float = 30) -> list[tuple[str, str, str, str]]:
-    """(run id, status, lifecycle stage, config_hash) straight from SQLite: cheap enough to poll."""
+def db_runs(db: Path, timeout: float = 30, writable: bool = False) -> list[tuple[str, str, str, str]]:
+    """(run id, status, lifecycle stage, config_hash) straight from SQLite: cheap enough to poll. After a SIGKILL,
+    read `writable`: only a read-write connection can roll back the journal a killed writer leaves behind."""
     if not db.exists():
         return []
     try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=timeout)
+        con = sqlite3.connect(f"file:{db}?mode={'rw' if writable else 'ro'}", uri=True, timeout=timeout)
         try:
             return con.execute("SELECT r.run_uuid, r.status, r.lifecycle_stage, t.value FROM runs r JOIN tags t "
                                "ON t.run_uuid = r.run_uuid AND t.key = 'config_hash'").fetchall()
@@ -795,7 +796,7 @@ def test_kill_sweep_driver_then_rerun_gives_exactly_the_grid(tmp_path, scope):
         scope.thaw(frozen)
     scope.kill_group(p)
     orphans = scope.kill_leftovers()  # Ray workers live in their own process groups
-    at_kill = [r for r in db_runs(db) if r[2] == "active"]
+    at_kill = [r for r in db_runs(db, writable=True) if r[2] == "active"]
     ckpt_at_kill = {identity.member_hash(t.cfg, 0): trial_ckpt(results, t.cfg).exists() for t in trials}
     finished = {h: rid for rid, st, _, h in at_kill if st == "FINISHED"}
     running = {h: rid for rid, st, _, h in at_kill if st == "RUNNING"}
