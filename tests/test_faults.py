@@ -184,8 +184,10 @@ def db_runs(db: Path, timeout: float = 30, writable: bool = False) -> list[tuple
                                "ON t.run_uuid = r.run_uuid AND t.key = 'config_hash'").fetchall()
         finally:
             con.close()
-    except sqlite3.OperationalError:  # tables not created yet
-        return []
+    except sqlite3.OperationalError as e:  # not ready yet: no tables, or a (frozen) writer holds the lock
+        if "no such table" in str(e) or "database is locked" in str(e):
+            return []
+        raise  # anything else (a read-only connection facing a hot journal, say) is the test's to see
 
 
 def histories(client, run_id: str) -> dict[str, list[tuple[int, float, int]]]:
