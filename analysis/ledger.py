@@ -78,7 +78,8 @@ def verdict_sentence(r: ClaimResult) -> str:
                 decide = ("at least one estimate sits on its null, so more seeds alone would not decide it at this "
                           "effect size")
             verb = "includes its" if len(open_) == 1 else "include their"
-            rules = "; ".join((f"{t.name or t.label}: " if len(open_) > 1 else "") + t.rules_out() for t in open_)
+            rules = "; ".join((f"{t.name or t.label}: " if len(open_) > 1 else "") + t.rules_out() for t in open_
+                              if t.rules_out())
             parts.append(f"{_intervals(open_)} {verb} null" + (f" ({rules})" if rules else "") + f"; {decide}")
         if thin:
             verb = "excludes its" if len(thin) == 1 else "exclude their"
@@ -147,7 +148,8 @@ def header(profile: str, reps: int, floor_checked: bool) -> list[str]:
         "interval's half-width on the null's side, shrunk as √(n/n′) and, for a t interval, with the critical "
         "value t(0.975, ν′) of the degrees of freedom n′ brings (ν′ = ν·(n′ − 1)/(n − 1)) in place of today's, falls "
         "below the distance of the estimate from the null. Without that second factor it is "
-        "n · (half-width / distance)², an upper bound.",
+        f"n · (half-width / distance)², an upper bound. Under {stats.MIN_SEEDS} seeds in a cell it names neither: a "
+        "bootstrap over one or two seeds has no 95% coverage.",
         "- **The paper's effect**, where the paper prints both variants at the scored step (Table 1): our 95% "
         "interval of D2RL − baseline is read against the paper's printed difference on the same scale: `the "
         "paper's effect is excluded` when its upper end lies below it, `consistent with the paper's effect` when "

@@ -261,8 +261,9 @@ class SubTest:
         return stats.seeds_to_decide(self.interval, self.null, self.n)
 
     def rules_out(self) -> str:
-        """What an inconclusive interval still excludes at 95%: gains above its upper end."""
-        if self.verdict != INCONCLUSIVE or self.interval is None:
+        """What an inconclusive interval still excludes at 95%: gains above its upper end. Nothing under MIN_SEEDS
+        in a cell: a bootstrap over one or two seeds has no such coverage (one seed gives a zero-width interval)."""
+        if self.verdict != INCONCLUSIVE or self.interval is None or self.too_few:
             return ""
         hi = self.interval.hi
         if self.kind == "poi":
@@ -275,8 +276,8 @@ class SubTest:
         if self.verdict != INCONCLUSIVE or self.interval is None:
             return ""
         if self.too_few:
-            return (f"{self.rules_out()}; {self.n} seed(s) in its smallest cell, too few to estimate how many would "
-                    "decide it")
+            return (f"{self.n} seed(s) in its smallest cell: too few for its interval to exclude anything, and too few "
+                    "to estimate how many would decide it")
         n = self.needed
         if n is None:
             return (f"{self.rules_out()}; its estimate sits on {self.null:g}, so no number of seeds decides it at "
