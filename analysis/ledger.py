@@ -78,8 +78,8 @@ def verdict_sentence(r: ClaimResult) -> str:
                 decide = ("at least one estimate sits on its null, so more seeds alone would not decide it at this "
                           "effect size")
             verb = "includes its" if len(open_) == 1 else "include their"
-            rules = "; ".join((f"{t.name or t.label}: " if len(open_) > 1 else "") + t.rules_out() for t in open_
-                              if t.rules_out())
+            named = len(open_) > 1
+            rules = "; ".join((f"{t.name or t.label}: " if named else "") + r for t in open_ if (r := t.rules_out()))
             parts.append(f"{_intervals(open_)} {verb} null" + (f" ({rules})" if rules else "") + f"; {decide}")
         if thin:
             verb = "excludes its" if len(thin) == 1 else "exclude their"

@@ -276,8 +276,8 @@ class SubTest:
         if self.verdict != INCONCLUSIVE or self.interval is None:
             return ""
         if self.too_few:
-            return (f"{self.n} seed(s) in its smallest cell: too few for its interval to exclude anything, and too few "
-                    "to estimate how many would decide it")
+            return (f"{self.n} seed(s) in its smallest cell: too few for its interval to hold at 95%, and too few to "
+                    "estimate how many would decide it")
         n = self.needed
         if n is None:
             return (f"{self.rules_out()}; its estimate sits on {self.null:g}, so no number of seeds decides it at "

@@ -90,7 +90,7 @@ def test_a_verdict_keeps_its_decided_sub_tests_beside_an_open_one_on_too_few_see
     assert t8.n == 1 and t8.needed is None and "too few to estimate how many would decide it" in t8.line()
     assert "1 curve(s) in a cell, too few for an interval" in t8.line(), t8.line()
     # a bootstrap over one seed has zero width: it excludes nothing at 95%, and neither line says it does
-    assert t8.rules_out() == "" and "too few for its interval to exclude anything" in t8.line(), t8.line()
+    assert t8.rules_out() == "" and "too few for its interval to hold at 95%" in t8.line(), t8.line()
     assert "excluded at 95%" not in t8.line() and "excluded at 95%" not in sentence, sentence
 
 
