@@ -79,7 +79,8 @@ def verdict_sentence(r: ClaimResult) -> str:
                           "effect size")
             verb = "includes its" if len(open_) == 1 else "include their"
             named = len(open_) > 1
-            rules = "; ".join((f"{t.name or t.label}: " if named else "") + r for t in open_ if (r := t.rules_out()))
+            rules = "; ".join((f"{t.name or t.label}: " if named else "") + why
+                              for t in open_ if (why := t.rules_out()))
             parts.append(f"{_intervals(open_)} {verb} null" + (f" ({rules})" if rules else "") + f"; {decide}")
         if thin:
             verb = "excludes its" if len(thin) == 1 else "exclude their"
