@@ -78,9 +78,7 @@ def verdict_sentence(r: ClaimResult) -> str:
                 decide = ("at least one estimate sits on its null, so more seeds alone would not decide it at this "
                           "effect size")
             verb = "includes its" if len(open_) == 1 else "include their"
-            named = len(open_) > 1
-            rules = "; ".join((f"{t.name or t.label}: " if named else "") + why
-                              for t in open_ if (why := t.rules_out()))
+            rules = _rules_out(open_)
             parts.append(f"{_intervals(open_)} {verb} null" + (f" ({rules})" if rules else "") + f"; {decide}")
         if thin:
             verb = "excludes its" if len(thin) == 1 else "exclude their"
@@ -102,6 +100,17 @@ def verdict_sentence(r: ClaimResult) -> str:
         cover = cover + t.cover
     extra = cover.text()
     return head + (f"; {extra}" if extra else "") + "."
+
+
+def _rules_out(open_: list) -> str:
+    """What the open intervals still exclude, each named; a phrase that every one of them shares is said once."""
+    whys = [(t.name or t.label, why) for t in open_ if (why := t.rules_out())]
+    if len(whys) == 1 and len(open_) == 1:
+        return whys[0][1]
+    if len(whys) == len(open_) and len({w for _, w in whys}) == 1:
+        why = whys[0][1]
+        return "each " + why.removeprefix("it ") if why.startswith("it ") else f"each: {why}"
+    return "; ".join(f"{name}: {why}" for name, why in whys)
 
 
 def _means_md(e: ArtifactEvidence) -> list[str]:

@@ -94,6 +94,22 @@ def test_a_verdict_keeps_its_decided_sub_tests_beside_an_open_one_on_too_few_see
     assert "excluded at 95%" not in t8.line() and "excluded at 95%" not in sentence, sentence
 
 
+def test_a_phrase_every_open_sub_test_shares_is_said_once():
+    """Claim 1 with MLP-1 and MLP-8 each tied with MLP-2 on 3 seeds: both intervals span [0, 1], and the sentence
+    says once that neither excludes any probability of improvement; the per-sub-test lines still say it each."""
+    fig2 = FakeArtifact("figure2", "figure", claims=[1], variants=[V("MLP-1", "mlp", 1), V("MLP-2", "mlp", 2),
+                                                                    V("MLP-8", "mlp", 8)],
+                        baseline="MLP-2", treatment="MLP-8", envs=[ANT], profiles=prof())
+    runs = grid({("MLP-2", ANT): 100}, spread=30.0)
+    runs |= grid({("MLP-1", ANT): 100, ("MLP-8", ANT): 100}, seeds=[0, 1, 2], spread=60.0)
+    r = _claim(table(runs), {"figure2": fig2}, 1)
+    assert r.verdict == stats.INCONCLUSIVE and all(t.interval.hi >= 1.0 for t in r.tests), [t.line() for t in r.tests]
+    sentence = claims.verdict_sentence(r)
+    assert "include their null (each excludes no probability of improvement);" in sentence, sentence
+    assert sentence.count("probability of improvement") == 1, sentence
+    assert all("(it excludes no probability of improvement;" in t.line() for t in r.tests)
+
+
 def test_an_interval_beyond_its_null_on_one_seed_is_not_said_to_include_it():
     """Claim 8 with D2RL-8 at 1 seed: its interval excludes 0, yet at 1 seed it decides nothing. The sentence says
     both, with the two artifacts' shared budget given once."""
